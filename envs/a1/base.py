@@ -1,0 +1,361 @@
+"""Shared machinery of the simulated A1 tasks: model build, control loop, action
+validation, observation modes, rendering and physics-failure handling.
+
+A task subclasses :class:`A1TaskEnv` and fills in the scene it adds, how an episode is
+initialised, what of its objects is visible, and how success is evaluated.
+
+Order of work inside :meth:`A1TaskEnv.step` (fixed, relied on by the tasks):
+  1. validate and clip the action, write actuator targets;
+  2. run ``n_substeps`` physics steps (``control_dt / physics_dt``);
+  3. if the physics diverged: restore the last good state, truncate, flag it in ``info``;
+  4. the task updates its privileged bookkeeping (:meth:`_after_step`: events, stage);
+  5. build the observation and ``info``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
+from .scene import HOME_QPOS, build_scene_xml
+
+OBS_MODES: tuple[str, ...] = ("state", "rgb", "state+rgb")
+CAMERAS: tuple[str, ...] = ("front", "wrist")
+INSTRUCTION_CHARSET: str = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-"
+INSTRUCTION_MAX_LEN: int = 96
+N_ARM: int = 6
+ACTION_DIM: int = N_ARM + 1
+PROPRIO_DIM: int = 2 * N_ARM + 1
+
+
+_LIVE_ENVS: "weakref.WeakSet[A1TaskEnv]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_renderers() -> None:
+    # GL contexts must be freed before the interpreter tears EGL down, or their
+    # finalisers print errors at exit.
+    for env in list(_LIVE_ENVS):
+        env.close()
+
+
+@dataclass(frozen=True)
+class A1EnvConfig:
+    """Simulation settings shared by the A1 tasks.
+
+    Attributes:
+        control_dt: seconds per env step (20 Hz by default).
+        physics_dt: MuJoCo timestep; ``control_dt`` must be a whole multiple of it.
+        image_size: (height, width) of each camera image in the rgb modes.
+        home_noise: half-width (rad) of the uniform noise on the arm's home joints,
+            drawn at reset and by the experts when they return home, so a start pose
+            and an end pose come from the same distribution.
+        home_tolerance: largest joint error (rad) for the arm to count as at home.
+        settle_steps: control steps simulated at reset so objects come to rest.
+    """
+
+    control_dt: float = 0.05
+    physics_dt: float = 0.0025
+    image_size: tuple[int, int] = (128, 128)
+    home_noise: float = 0.02
+    home_tolerance: float = 0.1
+    settle_steps: int = 4
+
+    def __post_init__(self) -> None:
+        if self.physics_dt <= 0 or self.control_dt <= 0:
+            raise ValueError(f"control_dt and physics_dt must be > 0, got "
+                             f"control_dt={self.control_dt}, physics_dt={self.physics_dt}")
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"control_dt ({self.control_dt}) must be a whole multiple of "
+                             f"physics_dt ({self.physics_dt}); the ratio is {ratio:.6g}")
+        if (len(self.image_size) != 2 or any(int(s) != s or s < 16 or s > 1024 for s in self.image_size)):
+            raise ValueError(f"image_size must be (height, width) integers in [16, 1024], got {self.image_size}")
+        if self.home_noise < 0 or self.home_tolerance <= self.home_noise:
+            raise ValueError(f"need 0 <= home_noise < home_tolerance, got home_noise={self.home_noise}, "
+                             f"home_tolerance={self.home_tolerance}")
+
+    @property
+    def n_substeps(self) -> int:
+        return int(round(self.control_dt / self.physics_dt))
+
+
+class A1TaskEnv(gym.Env):
+    """Base class of the A1 tasks (Gymnasium 1.x API).
+
+    Action (7,) float: absolute joint-position targets for the six arm joints (radians,
+    within the joint limits) and a gripper command in [0, 1] (0 = fully open, 30 mm per
+    finger; 1 = fully closed). Values outside the bounds are clipped to them; an action of
+    the wrong shape or dtype, or with NaN/inf, raises ValueError.
+
+    Observation (dict):
+        ``proprio`` (13,): arm joint positions (6), mean finger opening in metres (1),
+        arm joint velocities (6).
+        ``objects`` (N_obj, 8), state modes: per visible object position (3), quaternion
+        (w, x, y, z) (4) and a visibility flag (1); occluded rows are zero.
+        ``fixtures`` (N_fix, 4), state modes: fixture position (3) and yaw (1).
+        ``front_rgb``, ``wrist_rgb`` (H, W, 3) uint8, rgb modes.
+        ``instruction``: the task's language instruction (every mode).
+    Privileged ground truth (stage, events, object poses, success, failure tag) is only
+    in ``info``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    #: number of rows of the ``objects`` and ``fixtures`` observations.
+    n_objects: int = 0
+    n_fixtures: int = 0
+    #: reset options a task accepts (besides none).
+    valid_options: tuple[str, ...] = ()
+
+    def __init__(self, obs_mode: str = "state", render_mode: str | None = None,
+                 image_size: tuple[int, int] = (128, 128), physics_dt: float = 0.0025,
+                 control_dt: float = 0.05) -> None:
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, "
+                             f"{', '.join(self.metadata['render_modes'])}")
+        self.config = A1EnvConfig(control_dt=control_dt, physics_dt=physics_dt,
+                                  image_size=tuple(image_size))
+        self.obs_mode = obs_mode
+        self.render_mode = render_mode
+        xml = build_scene_xml(self._task_xml(), physics_dt=physics_dt, image_size=self.config.image_size,
+                              task_assets=self._task_assets())
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self._arm_qadr = np.array([self.model.jnt_qposadr[self._jid(f"arm_joint{i + 1}")] for i in range(N_ARM)])
+        self._arm_vadr = np.array([self.model.jnt_dofadr[self._jid(f"arm_joint{i + 1}")] for i in range(N_ARM)])
+        self._finger_qadr = np.array([self.model.jnt_qposadr[self._jid(f"finger_{s}_joint")]
+                                      for s in ("left", "right")])
+        self._pad_geoms = (self._gid("finger_left_pad"), self._gid("finger_right_pad"))
+        self._renderer: mujoco.Renderer | None = None
+        self._good_qpos = self.data.qpos.copy()
+        self._good_qvel = self.data.qvel.copy()
+        self.instruction = ""
+        self.home_qpos = HOME_QPOS.copy()
+        self._elapsed = 0
+
+        low = np.concatenate([ARM_JOINT_LIMITS[:, 0], [0.0]]).astype(np.float32)
+        high = np.concatenate([ARM_JOINT_LIMITS[:, 1], [1.0]]).astype(np.float32)
+        self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+
+    # ----------------------------------------------------------------- task hooks
+    def _task_xml(self) -> str:
+        raise NotImplementedError
+
+    def _task_assets(self) -> str:
+        return ""
+
+    def _init_episode(self, rng: np.random.Generator, options: dict[str, Any]) -> str:
+        """Place the task's objects for a new episode; return the instruction."""
+        raise NotImplementedError
+
+    def _object_rows(self) -> np.ndarray:
+        """(n_objects, 8) visible-object rows, occluded ones zero (see class doc)."""
+        raise NotImplementedError
+
+    def _fixture_rows(self) -> np.ndarray:
+        """(n_fixtures, 4) fixture position and yaw."""
+        raise NotImplementedError
+
+    def _after_step(self) -> None:
+        """Update privileged bookkeeping (events, stage) after physics."""
+
+    def _task_info(self) -> dict[str, Any]:
+        """Privileged info: must hold ``success``, ``stage``, ``events``, ``failure_tag``."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------- helpers
+    def _jid(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+    def _gid(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    def _bid(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def set_free_body_pose(self, body: str, pos: np.ndarray, yaw: float = 0.0) -> None:
+        """Place a free-jointed body at ``pos`` with a yaw rotation, zero velocity."""
+        jnt = self.model.body_jntadr[self._bid(body)]
+        qa, va = self.model.jnt_qposadr[jnt], self.model.jnt_dofadr[jnt]
+        self.data.qpos[qa:qa + 3] = pos
+        self.data.qpos[qa + 3:qa + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        self.data.qvel[va:va + 6] = 0.0
+
+    def body_pose(self, body: str) -> np.ndarray:
+        """(7,) world position and (w, x, y, z) quaternion of a body."""
+        b = self._bid(body)
+        return np.concatenate([self.data.xpos[b], self.data.xquat[b]])
+
+    @property
+    def arm_qpos(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qadr].copy()
+
+    @property
+    def finger_opening(self) -> float:
+        """Mean finger travel in metres (0 closed, 0.03 fully open)."""
+        return float(self.data.qpos[self._finger_qadr].mean())
+
+    def touching_pads(self, geom: int) -> tuple[bool, bool]:
+        """Whether the left and right finger pads touch ``geom`` now."""
+        left = right = False
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            pair = (c.geom1, c.geom2)
+            if geom in pair:
+                left |= self._pad_geoms[0] in pair
+                right |= self._pad_geoms[1] in pair
+        return left, right
+
+    def arm_at_home(self) -> bool:
+        """Arm within ``home_tolerance`` of home on every joint, gripper open, at rest."""
+        err = np.abs(self.arm_qpos - self.home_qpos).max()
+        speed = np.abs(self.data.qvel[self._arm_vadr]).max()
+        return bool(err < self.config.home_tolerance and speed < 0.05
+                    and self.finger_opening > 0.8 * FINGER_TRAVEL)
+
+    # ---------------------------------------------------------------- gym API
+    def _make_observation_space(self) -> spaces.Dict:
+        d: dict[str, spaces.Space] = {
+            "proprio": spaces.Box(-np.inf, np.inf, shape=(PROPRIO_DIM,), dtype=np.float32),
+        }
+        if self.obs_mode in ("state", "state+rgb"):
+            d["objects"] = spaces.Box(-np.inf, np.inf, shape=(self.n_objects, 8), dtype=np.float32)
+            d["fixtures"] = spaces.Box(-np.inf, np.inf, shape=(self.n_fixtures, 4), dtype=np.float32)
+        if self.obs_mode in ("rgb", "state+rgb"):
+            h, w = self.config.image_size
+            for cam in CAMERAS:
+                d[f"{cam}_rgb"] = spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8)
+        d["instruction"] = spaces.Text(max_length=INSTRUCTION_MAX_LEN, min_length=1,
+                                       charset=INSTRUCTION_CHARSET)
+        return spaces.Dict(d)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(self.valid_options))
+        if unknown:
+            valid = ", ".join(self.valid_options) or "(none)"
+            raise ValueError(f"unknown reset option(s) {unknown} for {type(self).__name__}; valid options: {valid}")
+        rng = self.np_random
+        mujoco.mj_resetData(self.model, self.data)
+        noise = rng.uniform(-self.config.home_noise, self.config.home_noise, size=N_ARM)
+        q0 = HOME_QPOS + noise
+        self.data.qpos[self._arm_qadr] = q0
+        self.data.qpos[self._finger_qadr] = FINGER_TRAVEL
+        self.data.ctrl[:N_ARM] = q0
+        self.data.ctrl[N_ARM:] = FINGER_TRAVEL
+        self.instruction = self._init_episode(rng, options)
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(self.config.settle_steps):
+            mujoco.mj_step(self.model, self.data, nstep=self.config.n_substeps)
+        self._good_qpos[:] = self.data.qpos
+        self._good_qvel[:] = self.data.qvel
+        self._elapsed = 0
+        self._after_step()
+        info = self._info(physics_unstable=False)
+        return self._observation(), info
+
+    def validate_action(self, action: Any) -> np.ndarray:
+        """The action as float64 (7,), clipped to the bounds, or ValueError."""
+        try:
+            arr = np.asarray(action)
+        except Exception as exc:  # ragged lists, objects that are not array-like
+            raise ValueError(f"action must be array-like of shape (7,) in {self.action_space}, "
+                             f"got {type(action).__name__}") from exc
+        if arr.dtype.kind not in "fiu":
+            raise ValueError(f"action must be a real-valued (float or int) array of shape (7,) in "
+                             f"{self.action_space}, got dtype {arr.dtype}")
+        if arr.shape != (ACTION_DIM,):
+            raise ValueError(f"action must have shape ({ACTION_DIM},) in {self.action_space}, got shape {arr.shape}")
+        arr = arr.astype(np.float64)
+        if not np.isfinite(arr).all():
+            raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}; "
+                             f"expected finite values in {self.action_space}")
+        return np.clip(arr, self.action_space.low, self.action_space.high)
+
+    def step(self, action):
+        act = self.validate_action(action)
+        self.data.ctrl[:N_ARM] = act[:N_ARM]
+        self.data.ctrl[N_ARM:] = FINGER_TRAVEL * (1.0 - act[N_ARM])
+        warn_before = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        mujoco.mj_step(self.model, self.data, nstep=self.config.n_substeps)
+        unstable = (self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > warn_before
+                    or not np.isfinite(self.data.qpos).all() or not np.isfinite(self.data.qvel).all()
+                    or np.abs(self.data.qvel).max() > 1e3)
+        if unstable:
+            self.data.qpos[:] = self._good_qpos
+            self.data.qvel[:] = self._good_qvel
+            mujoco.mj_forward(self.model, self.data)
+        else:
+            self._good_qpos[:] = self.data.qpos
+            self._good_qvel[:] = self.data.qvel
+        self._elapsed += 1
+        self._after_step()
+        info = self._info(physics_unstable=unstable)
+        reward = float(info["success"])
+        return self._observation(), reward, False, bool(unstable), info
+
+    def _info(self, physics_unstable: bool) -> dict[str, Any]:
+        info = self._task_info()
+        info["physics_unstable"] = physics_unstable
+        info["elapsed_steps"] = self._elapsed
+        info["arm_at_home"] = self.arm_at_home()
+        return info
+
+    def _observation(self) -> dict[str, Any]:
+        obs: dict[str, Any] = {
+            "proprio": np.concatenate([self.arm_qpos, [self.finger_opening],
+                                       self.data.qvel[self._arm_vadr]]).astype(np.float32),
+        }
+        if self.obs_mode in ("state", "state+rgb"):
+            obs["objects"] = self._object_rows().astype(np.float32)
+            obs["fixtures"] = self._fixture_rows().astype(np.float32)
+        if self.obs_mode in ("rgb", "state+rgb"):
+            for cam in CAMERAS:
+                obs[f"{cam}_rgb"] = self.render_camera(cam)
+        obs["instruction"] = self.instruction
+        return obs
+
+    def render_camera(self, camera: str) -> np.ndarray:
+        """(H, W, 3) uint8 image from a named camera (``front`` or ``wrist``)."""
+        if camera not in CAMERAS:
+            raise ValueError(f"unknown camera {camera!r}; valid cameras: {', '.join(CAMERAS)}")
+        if self._renderer is None:
+            h, w = self.config.image_size
+            try:
+                self._renderer = mujoco.Renderer(self.model, height=h, width=w)
+            except Exception as exc:  # no GL context: say why instead of MuJoCo's message
+                raise RuntimeError(
+                    f"could not create an offscreen OpenGL context for rendering (MUJOCO_GL="
+                    f"{os.environ.get('MUJOCO_GL')!r}): import tfp_bench before mujoco so it can choose "
+                    f"EGL/OSMesa, or set MUJOCO_GL=egl; `tfp-bench doctor` checks the backends") from exc
+            _LIVE_ENVS.add(self)
+            self._scene_option = mujoco.MjvOption()
+            self._scene_option.geomgroup[:] = (1, 1, 1, 0, 0, 0)  # hide sites' group and helpers
+        self._renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
+        return self._renderer.render().copy()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self.render_camera("front")
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

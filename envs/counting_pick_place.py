@@ -1,0 +1,227 @@
+"""TFP/CountingPickPlace-v0: put exactly N blocks into an opaque, lidded bin."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .a1.base import A1TaskEnv
+
+BLOCK_HALF = 0.0175
+MAX_BLOCKS = 6
+TARGET_COUNTS: tuple[int, ...] = (1, 2, 3)
+NUMBER_WORDS = {1: "one block", 2: "two blocks", 3: "three blocks"}
+SLOT_GRID: tuple[tuple[float, float], ...] = tuple(
+    (x, y) for x in (0.30, 0.40) for y in (0.04, 0.13, 0.22))
+SLOT_JITTER = 0.01
+YAW_JITTER = 0.35
+BIN_NOMINAL = (0.37, -0.22)
+BIN_JITTER = 0.01
+BIN_HALF = (0.10, 0.06)       # interior half-extents (x, y)
+BIN_HEIGHT = 0.12             # wall height
+BIN_WALL = 0.006
+OPENING_LEN = 0.065           # opening in the lid at the bin's near (-x) end, along x
+OPENING_HALF_Y = 0.045
+PARK_POS = np.array([-0.15, 0.0, -0.75 + BLOCK_HALF])  # under the table, out of view
+MOVED_RADIUS = 0.03
+
+
+class CountingPickPlaceEnv(A1TaskEnv):
+    """**Task Description:** "put N blocks into the bin" (N stated in the instruction).
+    Identical green blocks stand in a supply area; the bin is opaque, with a lid that
+    leaves an opening at its near end and a floor that slopes away under the lid, so
+    blocks dropped in slide out of sight of both cameras. The robot must drop exactly
+    N blocks through the opening, return home with the gripper open and keep still until
+    the episode ends (450 steps = 22.5 s).
+
+    **Randomizations:** N uniform in {1, 2, 3}; the supply size M = N + U{1, 2, 3}
+    (so M > N, at most 6); which of six jittered supply slots (+-1 cm) hold the blocks;
+    block yaw (+-0.35 rad); bin position (+-1 cm); the arm's start joints (home +- 0.02
+    rad). Unused blocks are parked out of view and never observed.
+
+    **Success Conditions** (at the final step): exactly N blocks inside the bin, no block
+    held, none knocked off the table, the gripper open and the arm at home and at rest.
+
+    **Memory Requirement:** blocks in the bin are occluded and masked from the state
+    observation, and M is random, so the number of blocks still visible does not tell how
+    many were placed: from the first drop to the end the agent must count its drops
+    (and, at home, remember that it has finished).
+
+    Observation ``objects``: the visible blocks (not in the bin), sorted by (x, y), in
+    rows 0..k-1 with flag 1, zero rows after; no identities, no count of hidden blocks.
+    ``fixtures``: the bin centre and yaw.
+
+    ``info`` (privileged): ``stage`` (blocks in the bin), ``n_target``, ``n_supply``,
+    ``in_bin``, ``events`` (``grasp:<block>``, ``release:<block>``, ``place:<block>:bin``,
+    ``subgoal:<count>``), ``object_poses``, ``success``, ``failure_tag`` (if the episode
+    ended now: Exec - a block off the table, tipped outside the bin, or held at the end;
+    Repeat - more than N in the bin; Target - a block left outside both supply and bin;
+    Stage - fewer than N in the bin, or the arm not back home).
+    """
+
+    n_objects = MAX_BLOCKS
+    n_fixtures = 1
+    valid_options = ("n_target", "n_supply", "blocks_in_bin")
+
+    def _task_assets(self) -> str:
+        return ('<material name="bin" rgba="0.25 0.3 0.35 1"/>'
+                '<material name="block" rgba="0.15 0.7 0.2 1"/>')
+
+    def _task_xml(self) -> str:
+        hx, hy = BIN_HALF
+        t, h = BIN_WALL, BIN_HEIGHT
+        far_lid_len = 2 * hx - OPENING_LEN
+        slope_drop = 0.06
+        slope_angle = float(np.arctan2(slope_drop, 2 * hx))
+        side_w = hy - OPENING_HALF_Y
+        geoms = [
+            # walls (x: near/far, y: sides)
+            f'<geom name="bin_wall_near" type="box" pos="{-hx - t} 0 {h / 2}" size="{t} {hy + 2 * t} {h / 2}"/>',
+            f'<geom name="bin_wall_far" type="box" pos="{hx + t} 0 {h / 2}" size="{t} {hy + 2 * t} {h / 2}"/>',
+            f'<geom name="bin_wall_left" type="box" pos="0 {hy + t} {h / 2}" size="{hx} {t} {h / 2}"/>',
+            f'<geom name="bin_wall_right" type="box" pos="0 {-hy - t} {h / 2}" size="{hx} {t} {h / 2}"/>',
+            # lid: over the far part, plus side strips beside the opening
+            f'<geom name="bin_lid" type="box" pos="{hx - far_lid_len / 2} 0 {h + t}" '
+            f'size="{far_lid_len / 2 + t} {hy + 2 * t} {t}"/>',
+            f'<geom name="bin_lid_l" type="box" pos="{-hx + OPENING_LEN / 2} {hy - side_w / 2} {h + t}" '
+            f'size="{OPENING_LEN / 2 + t} {side_w / 2 + t} {t}"/>',
+            f'<geom name="bin_lid_r" type="box" pos="{-hx + OPENING_LEN / 2} {-hy + side_w / 2} {h + t}" '
+            f'size="{OPENING_LEN / 2 + t} {side_w / 2 + t} {t}"/>',
+            # sloped floor: high under the opening, low at the far end
+            f'<geom name="bin_floor" type="box" pos="0 0 {slope_drop / 2 + 0.004}" '
+            f'size="{hx / np.cos(slope_angle)} {hy} 0.004" euler="0 {slope_angle:.5f} 0" friction="0.05 0.005 0.0001" priority="1"/>',
+        ]
+        body = ('<body name="bin" mocap="true">' +
+                "".join(g.replace("<geom ", '<geom class="fixture" material="bin" ', 1) for g in geoms) +
+                "</body>")
+        blocks = [f'<body name="block_{i}" pos="{-0.15 + 0.05 * i} 0.4 {BLOCK_HALF}">'
+                  f'<freejoint name="block_{i}_joint"/>'
+                  f'<geom name="block_{i}_geom" type="box" size="{BLOCK_HALF} {BLOCK_HALF} {BLOCK_HALF}" '
+                  f'material="block" mass="0.05" class="prop"/></body>' for i in range(MAX_BLOCKS)]
+        return body + "\n" + "\n".join(blocks)
+
+    # ----------------------------------------------------------------- episode
+    def _init_episode(self, rng: np.random.Generator, options: dict[str, Any]) -> str:
+        # Draw everything first, in a fixed order, so options never shift the stream.
+        n_target = int(rng.choice(TARGET_COUNTS))
+        extra = int(rng.integers(1, 4))
+        slot_order = rng.permutation(len(SLOT_GRID))
+        slot_jitter = rng.uniform(-SLOT_JITTER, SLOT_JITTER, size=(len(SLOT_GRID), 2))
+        yaws = rng.uniform(-YAW_JITTER, YAW_JITTER, size=MAX_BLOCKS)
+        bin_xy = np.array(BIN_NOMINAL) + rng.uniform(-BIN_JITTER, BIN_JITTER, size=2)
+
+        n_target = int(options.get("n_target", n_target))
+        if n_target not in TARGET_COUNTS:
+            raise ValueError(f"option n_target must be one of {TARGET_COUNTS}, got {n_target}")
+        n_supply = int(options.get("n_supply", min(n_target + extra, MAX_BLOCKS)))
+        n_in_bin = int(options.get("blocks_in_bin", 0))
+        if not n_target < n_supply <= MAX_BLOCKS:
+            raise ValueError(f"option n_supply must be in ({n_target}, {MAX_BLOCKS}] for n_target="
+                             f"{n_target}, got {n_supply}")
+        if n_in_bin < 0 or n_supply + n_in_bin > MAX_BLOCKS:
+            raise ValueError(f"option blocks_in_bin must be in [0, {MAX_BLOCKS - n_supply}] with "
+                             f"n_supply={n_supply}, got {n_in_bin}")
+        self.n_target, self.n_supply = n_target, n_supply
+        self.bin_pos = np.array([bin_xy[0], bin_xy[1], 0.0])
+        self.data.mocap_pos[self.model.body_mocapid[self._bid("bin")]] = self.bin_pos
+
+        self.blocks = [f"block_{i}" for i in range(MAX_BLOCKS)]
+        self.active = self.blocks[: n_supply + n_in_bin]
+        self.start_xy: dict[str, np.ndarray] = {}
+        for i, block in enumerate(self.blocks):
+            gid = self._gid(f"{block}_geom")
+            if i < n_supply:
+                s = slot_order[i]
+                xy = np.array(SLOT_GRID[s]) + slot_jitter[s]
+                self.set_free_body_pose(block, np.array([xy[0], xy[1], BLOCK_HALF]), yaws[i])
+                self.start_xy[block] = xy
+            elif i < n_supply + n_in_bin:  # pre-placed at the far, covered end of the bin
+                k = i - n_supply
+                p = self.bin_pos + np.array([BIN_HALF[0] - BLOCK_HALF - 0.004, (k - 1) * 0.038, 0.04])
+                self.set_free_body_pose(block, p, 0.0)
+            else:
+                self.set_free_body_pose(block, PARK_POS + np.array([0.0, 0.05 * i, 0.0]), 0.0)
+            self.model.geom_group[gid] = 2 if block in self.active else 5  # group 5 is never drawn
+        self._block_gids = {b: self._gid(f"{b}_geom") for b in self.blocks}
+        self._held = {b: False for b in self.blocks}
+        self._was_in_bin = {b: False for b in self.blocks}
+        self._events: list[str] = []
+        self.stage = 0
+        return f"put {NUMBER_WORDS[n_target]} into the bin"
+
+    def in_bin(self, block: str) -> bool:
+        p = self.data.xpos[self._bid(block)] - self.bin_pos
+        return bool(abs(p[0]) < BIN_HALF[0] and abs(p[1]) < BIN_HALF[1] and p[2] < BIN_HEIGHT)
+
+    def supply_blocks(self) -> list[str]:
+        """Active blocks outside the bin (what the agent can see)."""
+        return [b for b in self.active if not self.in_bin(b)]
+
+    def _after_step(self) -> None:
+        self._events = []
+        for b in self.active:
+            left, right = self.touching_pads(self._block_gids[b])
+            held = left and right
+            if held and not self._held[b]:
+                self._events.append(f"grasp:{b}")
+            if self._held[b] and not held:
+                self._events.append(f"release:{b}")
+            self._held[b] = held
+            inside = self.in_bin(b)
+            if inside and not self._was_in_bin[b]:
+                self._events.append(f"place:{b}:bin")
+            self._was_in_bin[b] = inside
+        count = sum(self._was_in_bin[b] for b in self.active)
+        if count != self.stage:
+            if count > self.stage:
+                self._events.append(f"subgoal:{count}")
+            self.stage = count
+
+    def _task_info(self) -> dict[str, Any]:
+        count = self.stage
+        outside = [b for b in self.active if not self._was_in_bin[b]]
+        fallen = any(self.data.xpos[self._bid(b)][2] < -0.02 for b in outside)
+        tipped = any(abs(self.data.xmat[self._bid(b)].reshape(3, 3)[2, 2]) < 0.9 for b in outside)
+        held = any(self._held.values())
+        moved = any(not self._held[b] and b in self.start_xy
+                    and np.linalg.norm(self.data.xpos[self._bid(b)][:2] - self.start_xy[b]) > MOVED_RADIUS
+                    for b in outside)
+        success = count == self.n_target and not fallen and not held and self.arm_at_home()
+        if success:
+            tag = None
+        elif fallen or tipped or held:
+            tag = "Exec"
+        elif count > self.n_target:
+            tag = "Repeat"
+        elif moved:
+            tag = "Target"
+        else:
+            tag = "Stage"
+        return {
+            "success": bool(success),
+            "stage": int(count),
+            "in_bin": int(count),
+            "n_target": int(self.n_target),
+            "n_supply": int(self.n_supply),
+            "events": list(self._events),
+            "object_poses": {b: self.body_pose(b) for b in self.active},
+            "failure_tag": tag,
+        }
+
+    def _object_rows(self) -> np.ndarray:
+        rows = np.zeros((MAX_BLOCKS, 8))
+        visible = [self.body_pose(b) for b in self.supply_blocks()]
+        visible.sort(key=lambda p: (round(float(p[0]), 4), round(float(p[1]), 4)))
+        for i, pose in enumerate(visible):
+            rows[i, :7] = pose
+            rows[i, 7] = 1.0
+        return rows
+
+    def _fixture_rows(self) -> np.ndarray:
+        return np.array([[*self.bin_pos, 0.0]])
+
+    @property
+    def drop_point(self) -> np.ndarray:
+        """Centre of the lid opening at lid height (world, (3,))."""
+        return self.bin_pos + np.array([-BIN_HALF[0] + OPENING_LEN / 2, 0.0, BIN_HEIGHT + 2 * BIN_WALL])

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Set up tfp-bench on a fresh Debian 12 machine: system GL libraries for headless
+# MuJoCo rendering (when run as root), a .venv with torch's CPU wheel first, then the
+# package with the extras named in TFP_EXTRAS (default: dev). Safe to run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+EXTRAS="${TFP_EXTRAS:-dev}"
+PY="${PYTHON:-python3.11}"
+command -v "$PY" >/dev/null 2>&1 || PY=python3
+
+need_pkgs=()
+for pkg in libegl1 libgl1-mesa-dri libosmesa6; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || need_pkgs+=("$pkg")
+done
+if [ ${#need_pkgs[@]} -gt 0 ]; then
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+    echo "[setup] installing system packages for headless rendering (EGL, OSMesa): ${need_pkgs[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_pkgs[@]}"
+  else
+    echo "[setup] WARNING: missing ${need_pkgs[*]} and not root; rendering may fail (see tfp-bench doctor)"
+  fi
+fi
+
+if [ ! -x .venv/bin/python ]; then
+  echo "[setup] creating .venv with $PY"
+  "$PY" -m venv .venv
+fi
+echo "[setup] installing torch 2.13.0 (CPU wheel) first, alone"
+.venv/bin/pip install -q --disable-pip-version-check torch==2.13.0
+echo "[setup] installing tfp-bench with extras [$EXTRAS]"
+.venv/bin/pip install -q --disable-pip-version-check -e ".[$EXTRAS]"
+echo "[setup] done: .venv/bin/tfp-bench doctor reports what works"

@@ -1,0 +1,140 @@
+"""Gymnasium contract, determinism and observation content of the A1 tasks."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tfp_bench
+from tfp_bench.envs import ENV_IDS
+from tfp_bench.envs.a1.base import OBS_MODES
+
+STATE_KEYS = {"proprio", "objects", "fixtures", "instruction"}
+RGB_KEYS = {"proprio", "front_rgb", "wrist_rgb", "instruction"}
+
+
+def test_register_envs_accepts_the_package():
+    gym.register_envs(tfp_bench)
+    assert set(ENV_IDS) <= set(gym.registry)
+
+
+@pytest.mark.parametrize("obs_mode", OBS_MODES)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_check_env(env_id, obs_mode):
+    env = gym.make(env_id, obs_mode=obs_mode, image_size=(64, 64))
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("obs_mode", OBS_MODES)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_observation_keys_and_shapes(env_id, obs_mode):
+    env = gym.make(env_id, obs_mode=obs_mode, image_size=(48, 64))
+    obs, info = env.reset(seed=3)
+    expected = {"state": STATE_KEYS, "rgb": RGB_KEYS, "state+rgb": STATE_KEYS | RGB_KEYS}[obs_mode]
+    assert set(obs) == expected
+    assert obs in env.observation_space
+    if "front_rgb" in obs:
+        assert obs["front_rgb"].shape == (48, 64, 3) and obs["front_rgb"].dtype == np.uint8
+        assert obs["front_rgb"].std() > 5  # a real picture, not a blank frame
+    assert isinstance(obs["instruction"], str) and obs["instruction"]
+    for key in ("stage", "events", "success", "failure_tag", "object_poses"):
+        assert key in info and key not in obs
+    env.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "rgb"])
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_gives_bit_identical_episodes(env_id, obs_mode):
+    def episode():
+        env = gym.make(env_id, obs_mode=obs_mode, image_size=(32, 32))
+        obs, _ = env.reset(seed=11)
+        env.action_space.seed(5)
+        out = [obs]
+        for _ in range(15):
+            obs, *_ = env.step(env.action_space.sample())
+            out.append(obs)
+        env.close()
+        return out
+
+    a, b = episode(), episode()
+    for oa, ob in zip(a, b):
+        for k in oa:
+            if k == "instruction":
+                assert oa[k] == ob[k]
+            else:
+                np.testing.assert_array_equal(oa[k], ob[k])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_different_seeds_give_different_layouts(env_id):
+    env = gym.make(env_id)
+    a, _ = env.reset(seed=1)
+    b, _ = env.reset(seed=2)
+    assert not np.array_equal(a["objects"], b["objects"])
+    env.close()
+
+
+def test_object_swap_start_assignment_is_random():
+    env = gym.make("TFP/ObjectSwap-v0")
+    starts = {env.reset(seed=s)[1]["start_pads"]["red_block"] for s in range(20)}
+    assert starts == {"pad_a", "pad_b"}
+    env.close()
+
+
+def test_counting_instruction_states_n_and_supply_exceeds_it():
+    env = gym.make("TFP/CountingPickPlace-v0")
+    seen = set()
+    words = {1: "one", 2: "two", 3: "three"}
+    for s in range(30):
+        obs, info = env.reset(seed=s)
+        n, m = info["n_target"], info["n_supply"]
+        seen.add(n)
+        assert m > n and m <= 6
+        assert obs["instruction"] == f"put {words[n]} block{'s' if n > 1 else ''} into the bin"
+        assert int(obs["objects"][:, 7].sum()) == m  # all supply blocks visible at start
+    assert seen == {1, 2, 3}
+    env.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "state+rgb"])
+def test_bin_contents_are_not_observable(obs_mode):
+    """Two episodes that differ only in how many blocks lie in the bin look identical."""
+    env = gym.make("TFP/CountingPickPlace-v0", obs_mode=obs_mode, image_size=(64, 64))
+    for k in (1, 2):
+        empty, info_empty = env.reset(seed=4, options={"n_target": 1, "n_supply": 3, "blocks_in_bin": 0})
+        full, info_full = env.reset(seed=4, options={"n_target": 1, "n_supply": 3, "blocks_in_bin": k})
+        assert info_empty["in_bin"] == 0 and info_full["in_bin"] == k
+        for key in empty:
+            if key == "instruction":
+                assert empty[key] == full[key]
+            elif key.endswith("_rgb"):
+                np.testing.assert_array_equal(empty[key], full[key], err_msg=f"{key} reveals the bin")
+            else:
+                # MuJoCo's global solver couples contact islands at round-off level
+                # (~1e-16); anything a policy could read would be many orders larger.
+                np.testing.assert_allclose(empty[key], full[key], rtol=0, atol=1e-9,
+                                           err_msg=f"{key} reveals the bin")
+    env.close()
+
+
+def test_counting_blocks_in_bin_are_masked_after_a_drop():
+    env = gym.make("TFP/CountingPickPlace-v0").unwrapped
+    env.reset(seed=0, options={"n_target": 1, "n_supply": 2})
+    block = env.supply_blocks()[0]
+    env.set_free_body_pose(block, env.drop_point + np.array([0, 0, 0.03]))
+    for _ in range(20):
+        obs, _, _, _, info = env.step(np.concatenate([env.home_qpos, [0.0]]))
+    assert info["in_bin"] == 1
+    assert obs["objects"][:, 7].sum() == 1 and np.all(obs["objects"][1:] == 0)
+    env.close()
+
+
+def test_render_returns_front_camera():
+    env = gym.make("TFP/ObjectSwap-v0", render_mode="rgb_array", image_size=(40, 56))
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (40, 56, 3) and frame.dtype == np.uint8
+    env.close()

@@ -1,0 +1,92 @@
+"""The scripted experts solve their tasks, and ObjectSwap's end looks like a start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tfp_bench.envs import ENV_IDS
+from tfp_bench.envs.a1.expert import min_jerk
+from tfp_bench.envs.object_swap import PAD_NAMES
+
+from .conftest import EXPERT_SEEDS
+
+
+def test_min_jerk_profile():
+    s = min_jerk(10)
+    assert s[-1] == 1.0 and np.all(np.diff(s) > 0) and s[0] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_expert_success_on_100_fixed_seeds(env_id, expert_runs):
+    runs = expert_runs(env_id)
+    wins = sum(info["success"] for _, _, info in runs)
+    tags = [info["failure_tag"] for _, _, info in runs if not info["success"]]
+    assert wins >= 98, f"{env_id}: expert solved {wins}/{len(EXPERT_SEEDS)}; failures {tags}"
+
+
+def test_expert_chunks_are_smooth_and_peek_does_not_consume():
+    import gymnasium as gym
+
+    from tfp_bench.envs import make_expert
+    from tfp_bench.rollout import expert_rng
+
+    env = gym.make("TFP/ObjectSwap-v0")
+    env.reset(seed=5)
+    expert = make_expert("TFP/ObjectSwap-v0", expert_rng(5))
+    expert.reset(env)
+    chunk = expert.predict_chunk(env, 40)
+    acted = np.stack([expert.act(env) for _ in range(40)])
+    np.testing.assert_array_equal(chunk, acted)
+    steps = np.abs(np.diff(acted[:, :6], axis=0)).max()
+    assert steps < 0.1  # rad per 50 ms control step
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_expert_timing_varies_and_finishes_with_idle_time(env_id, expert_runs):
+    done = np.array([info["first_success_step"] for _, _, info in expert_runs(env_id) if info["success"]])
+    assert done.std() > 5, f"expert finish steps barely vary: std {done.std():.1f}"
+    assert done.max() < 450 - 40, "expert finishes too close to the episode end"
+
+
+def _pad_relative(obs) -> np.ndarray:
+    """Per block: (dx, dy) to the nearest pad, and yaw folded into the cube symmetry."""
+    pads = obs["fixtures"][:, :2]
+    out = []
+    for row in obs["objects"]:
+        d = row[:2] - pads
+        near = d[np.argmin(np.linalg.norm(d, axis=1))]
+        w, x, y, z = row[3:7]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        out.append([near[0], near[1], (yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4])
+    return np.array(out)
+
+
+def _ks_statistic(a: np.ndarray, b: np.ndarray) -> float:
+    grid = np.sort(np.concatenate([a, b]))
+    fa = np.searchsorted(np.sort(a), grid, side="right") / len(a)
+    fb = np.searchsorted(np.sort(b), grid, side="right") / len(b)
+    return float(np.abs(fa - fb).max())
+
+
+@pytest.mark.slow
+def test_object_swap_end_state_matches_start_distribution(expert_runs):
+    runs = [r for r in expert_runs("TFP/ObjectSwap-v0") if r[2]["success"]]
+    start = np.stack([_pad_relative(f) for f, _, _ in runs]).reshape(-1, 3)
+    end = np.stack([_pad_relative(l) for _, l, _ in runs]).reshape(-1, 3)
+    n = len(start)
+    crit = 1.95 * np.sqrt(2 / n)  # two-sample KS critical value at alpha = 0.001
+    for j, name in enumerate(("dx", "dy", "yaw")):
+        d = _ks_statistic(start[:, j], end[:, j])
+        assert d < crit, f"block {name} on its pad: KS {d:.3f} >= {crit:.3f} (start vs swapped end)"
+    arm_start = np.stack([f["proprio"][:7] for f, _, _ in runs])
+    arm_end = np.stack([l["proprio"][:7] for _, l, _ in runs])
+    for j in range(7):
+        d = _ks_statistic(arm_start[:, j], arm_end[:, j])
+        assert d < crit, f"proprio[{j}]: KS {d:.3f} >= {crit:.3f} (start vs end pose)"
+    # the pads the blocks stand on are swapped, but a start assignment is random, so both
+    # assignments occur among starts and among ends
+    assert {r[2]["start_pads"]["red_block"] for r in runs} == {PAD_NAMES[0], PAD_NAMES[1]}

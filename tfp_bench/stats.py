@@ -1,0 +1,60 @@
+"""Binomial statistics for success rates, as the paper reports them.
+
+Wilson score interval for one success rate; Wald interval for the difference of two
+independent proportions (the paper's "+4.6 pp [+1.8, +7.4]" for 485/500 vs 462/500).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate with a two-sided interval, all as proportions in [0, 1]
+    (or [-1, 1] for differences)."""
+
+    estimate: float
+    low: float
+    high: float
+
+    def as_percent(self, digits: int = 1) -> tuple[float, float, float]:
+        return tuple(round(100 * v, digits) for v in (self.estimate, self.low, self.high))
+
+
+def _check_counts(successes: int, trials: int, name: str = "") -> None:
+    if isinstance(successes, bool) or isinstance(trials, bool) or int(successes) != successes or int(trials) != trials:
+        raise ValueError(f"{name}successes and trials must be integers, got {successes!r}, {trials!r}")
+    if trials < 1 or not 0 <= successes <= trials:
+        raise ValueError(f"{name}need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}")
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z95) -> Interval:
+    """Wilson score interval of a binomial proportion.
+
+    >>> wilson_interval(3, 20).as_percent()
+    (15.0, 5.2, 36.0)
+    """
+    _check_counts(successes, trials)
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return Interval(p, max(0.0, centre - half), min(1.0, centre + half))
+
+
+def difference_interval(s1: int, n1: int, s2: int, n2: int, z: float = Z95) -> Interval:
+    """Wald interval of p1 - p2 for two independent binomial samples.
+
+    >>> difference_interval(485, 500, 462, 500).as_percent()
+    (4.6, 1.8, 7.4)
+    """
+    _check_counts(s1, n1, "first: ")
+    _check_counts(s2, n2, "second: ")
+    p1, p2 = s1 / n1, s2 / n2
+    se = math.sqrt(p1 * (1 - p1) / n1 + p2 * (1 - p2) / n2)
+    d = p1 - p2
+    return Interval(d, d - z * se, d + z * se)
