@@ -82,9 +82,9 @@ def test_object_swap_end_state_matches_start_distribution(expert_runs):
     for j, name in enumerate(("dx", "dy", "yaw")):
         d = _ks_statistic(start[:, j], end[:, j])
         assert d < crit, f"block {name} on its pad: KS {d:.3f} >= {crit:.3f} (start vs swapped end)"
-    arm_start = np.stack([f["proprio"][:7] for f, _, _ in runs])
-    arm_end = np.stack([l["proprio"][:7] for _, l, _ in runs])
-    for j in range(7):
+    arm_start = np.stack([f["proprio"] for f, _, _ in runs])
+    arm_end = np.stack([l["proprio"] for _, l, _ in runs])
+    for j in range(arm_start.shape[1]):
         d = _ks_statistic(arm_start[:, j], arm_end[:, j])
         assert d < crit, f"proprio[{j}]: KS {d:.3f} >= {crit:.3f} (start vs end pose)"
     # the pads the blocks stand on are swapped, but a start assignment is random, so both

@@ -23,7 +23,10 @@ _JOINTS: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]
 
 ARM_JOINT_NAMES: tuple[str, ...] = tuple(j[0] for j in _JOINTS)
 ARM_JOINT_LIMITS: np.ndarray = np.array([j[3] for j in _JOINTS], dtype=np.float64)  # (6, 2)
-FINGER_TRAVEL: float = 0.03  # metres per finger
+FINGER_TRAVEL: float = 0.03  # metres per finger, the commanded range
+# The joint range reaches a little past the open command, so an open finger rests at its
+# servo target (the same value after reset and after a release), never on the limit.
+FINGER_JOINT_MAX: float = 0.032
 FINGER_MASS: float = 0.057
 BASE_MASS: float = 1.0
 
@@ -97,13 +100,13 @@ def arm_mjcf(base_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> str:
         '<site name="tcp" pos="0 0 0.105" size="0.005" rgba="1 0 1 0.3" group="4"/>',
         f'<camera name="wrist" pos="0.06 0 0.0" xyaxes="{_wrist_camera_xyaxes()}" fovy="100"/>',
         f'<body name="finger_left" pos="0 0 0.03">',
-        f'  <joint name="finger_left_joint" type="slide" axis="0 1 0" range="0 {FINGER_TRAVEL}" class="finger"/>',
+        f'  <joint name="finger_left_joint" type="slide" axis="0 1 0" range="0 {FINGER_JOINT_MAX}" class="finger"/>',
         f'  <inertial pos="0 0.006 0.04" mass="{FINGER_MASS}" diaginertia="3e-5 3e-5 1e-5"/>',
         '  <geom name="finger_left_link" type="box" size="0.008 0.004 0.03" pos="0 0.008 0.03" class="arm"/>',
         '  <geom name="finger_left_pad" type="box" size="0.009 0.003 0.016" pos="0 0.003 0.072" class="pad"/>',
         '</body>',
         f'<body name="finger_right" pos="0 0 0.03">',
-        f'  <joint name="finger_right_joint" type="slide" axis="0 -1 0" range="0 {FINGER_TRAVEL}" class="finger"/>',
+        f'  <joint name="finger_right_joint" type="slide" axis="0 -1 0" range="0 {FINGER_JOINT_MAX}" class="finger"/>',
         f'  <inertial pos="0 -0.006 0.04" mass="{FINGER_MASS}" diaginertia="3e-5 3e-5 1e-5"/>',
         '  <geom name="finger_right_link" type="box" size="0.008 0.004 0.03" pos="0 -0.008 0.03" class="arm"/>',
         '  <geom name="finger_right_pad" type="box" size="0.009 0.003 0.016" pos="0 -0.003 0.072" class="pad"/>',

@@ -36,7 +36,7 @@ INSTRUCTION_CHARSET: str = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ
 INSTRUCTION_MAX_LEN: int = 96
 N_ARM: int = 6
 ACTION_DIM: int = N_ARM + 1
-PROPRIO_DIM: int = 2 * N_ARM + 1
+PROPRIO_DIM: int = N_ARM + 1
 
 
 _LIVE_ENVS: "weakref.WeakSet[A1TaskEnv]" = weakref.WeakSet()
@@ -70,7 +70,7 @@ class A1EnvConfig:
     image_size: tuple[int, int] = (128, 128)
     home_noise: float = 0.02
     home_tolerance: float = 0.1
-    settle_steps: int = 4
+    settle_steps: int = 10
 
     def __post_init__(self) -> None:
         if self.physics_dt <= 0 or self.control_dt <= 0:
@@ -100,8 +100,10 @@ class A1TaskEnv(gym.Env):
     the wrong shape or dtype, or with NaN/inf, raises ValueError.
 
     Observation (dict):
-        ``proprio`` (13,): arm joint positions (6), mean finger opening in metres (1),
-        arm joint velocities (6).
+        ``proprio`` (7,): arm joint positions (6) and mean finger opening in metres (1).
+        Joint velocities are left out on purpose: an arm settling after reset moves at a
+        different (tiny) speed than one at rest after finishing, a cue that would tell
+        "not started" from "done".
         ``objects`` (N_obj, 8), state modes: per visible object position (3), quaternion
         (w, x, y, z) (4) and a visibility flag (1); occluded rows are zero.
         ``fixtures`` (N_fix, 4), state modes: fixture position (3) and yaw (1).
@@ -319,8 +321,7 @@ class A1TaskEnv(gym.Env):
 
     def _observation(self) -> dict[str, Any]:
         obs: dict[str, Any] = {
-            "proprio": np.concatenate([self.arm_qpos, [self.finger_opening],
-                                       self.data.qvel[self._arm_vadr]]).astype(np.float32),
+            "proprio": np.concatenate([self.arm_qpos, [self.finger_opening]]).astype(np.float32),
         }
         if self.obs_mode in ("state", "state+rgb"):
             obs["objects"] = self._object_rows().astype(np.float32)
