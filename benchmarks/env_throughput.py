@@ -19,10 +19,9 @@ import tfp_bench  # noqa: F401  (first: chooses the headless GL backend before m
 import gymnasium as gym
 import mujoco
 import numpy as np
-from tfp_bench.envs import ENV_IDS, make_expert
+from tfp_bench.envs import ENV_IDS, expert_rng, make_expert
 from tfp_bench.envs.a1.arm import FINGER_TRAVEL
 from tfp_bench.envs.a1.base import CAMERAS, OBS_MODES
-from tfp_bench.rollout import expert_rng
 
 
 def expert_actions(env_id: str, n: int) -> np.ndarray:

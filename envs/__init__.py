@@ -31,6 +31,14 @@ def check_env_id(env_id: str) -> str:
     return env_id
 
 
+EXPERT_STREAM = 7  # keeps an expert's random stream apart from the env's
+
+
+def expert_rng(seed: int) -> np.random.Generator:
+    """The expert's generator for an episode seed (independent of the env's stream)."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), EXPERT_STREAM]))
+
+
 def make_expert(env_id: str, rng: np.random.Generator):
     """The scripted expert of a task (see ``envs/a1/expert.py`` for the signature)."""
     check_env_id(env_id)

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401
-from tfp_bench.envs import make_expert
-from tfp_bench.rollout import expert_rng
+from tfp_bench.envs import expert_rng, make_expert
 
 EXPERT_SEEDS = list(range(100))  # the "100 fixed seeds"
 

@@ -29,9 +29,8 @@ def test_expert_success_on_100_fixed_seeds(env_id, expert_runs):
 def test_expert_chunks_are_smooth_and_peek_does_not_consume():
     import gymnasium as gym
 
-    from tfp_bench.envs import make_expert
-    from tfp_bench.rollout import expert_rng
-
+    from tfp_bench.envs import expert_rng, make_expert
+    
     env = gym.make("TFP/ObjectSwap-v0")
     env.reset(seed=5)
     expert = make_expert("TFP/ObjectSwap-v0", expert_rng(5))

@@ -1,101 +1,230 @@
-"""The ``tfp-bench`` command line."""
+"""The ``tfp-bench`` command line: run, eval, collect, leaderboard, submit, list, doctor."""
 
 from __future__ import annotations
 
 import importlib.metadata as md
+import json
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import track
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="tfp-bench: memory-dependent manipulation benchmarks.")
 console = Console()
 
+DEFAULT_ENV = "TFP/ObjectSwap-v0"
+RUNS_DIR = Path("runs")
 
-@app.command("experts")
-def experts(env_id: str = typer.Option("TFP/ObjectSwap-v0", "--env", help="environment id"),
-            episodes: int = typer.Option(20, min=1, help="number of test-seed episodes"),
-            obs_mode: str = typer.Option("state", help="state | rgb | state+rgb")) -> None:
-    """Run the scripted expert on the first test seeds; print success with a Wilson 95% CI."""
-    import gymnasium as gym
 
-    import tfp_bench  # noqa: F401
-    from tfp_bench.envs import check_env_id
-    from tfp_bench.protocol import test_seeds
-    from tfp_bench.rollout import run_expert_episode
-    from tfp_bench.stats import wilson_interval
+def _progress() -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=console)
+
+
+def _fail(msg: str) -> None:
+    console.print(f"[red]error:[/red] {escape(msg)}")
+    raise typer.Exit(2)
+
+
+def _executor(schedule: str, horizon: int, e_min: int):
+    from tfp_bench.executor import ExecutorConfig
 
     try:
-        check_env_id(env_id)
-        env = gym.make(env_id, obs_mode=obs_mode)
+        return ExecutorConfig(schedule=schedule, horizon=horizon, e_min=e_min)
     except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from exc
-    outcomes = [run_expert_episode(env, env_id, s)
-                for s in track(test_seeds(episodes), description=f"expert on {env_id}", console=console)]
-    env.close()
-    wins = sum(o.success for o in outcomes)
-    est, lo, hi = wilson_interval(wins, len(outcomes)).as_percent()
-    tags: dict[str, int] = {}
-    for o in outcomes:
-        if o.failure_tag:
-            tags[o.failure_tag] = tags.get(o.failure_tag, 0) + 1
-    table = Table(title="scripted expert")
-    for col in ("env", "obs mode", "episodes", "success", "rate %", "Wilson 95% CI %", "failures"):
+        _fail(str(exc))
+
+
+def _results_table(doc: dict) -> Table:
+    s = doc["summary"]
+    table = Table(title=f"{doc['agent']['name']} on {doc['env']['id']} ({doc['track']} track)")
+    for col in ("episodes", "success", "rate %", "Wilson 95% CI %", "executor", "mean dt (s)", "failures"):
         table.add_column(col)
-    table.add_row(env_id, obs_mode, str(len(outcomes)), str(wins), f"{est:.1f}", f"[{lo:.1f}, {hi:.1f}]",
+    tags: dict[str, int] = {}
+    for e in doc["episodes"]:
+        if e["failure_tag"]:
+            tags[e["failure_tag"]] = tags.get(e["failure_tag"], 0) + 1
+    dt = sum(e["dt_mean"] for e in doc["episodes"]) / len(doc["episodes"])
+    table.add_row(str(s["episodes"]), str(s["successes"]), f"{100 * s['success_rate']:.1f}",
+                  f"[{100 * s['wilson95'][0]:.1f}, {100 * s['wilson95'][1]:.1f}]",
+                  doc["executor"]["schedule"], f"{dt:.3f}",
                   ", ".join(f"{k}: {v}" for k, v in sorted(tags.items())) or "-")
-    console.print(table)
+    return table
+
+
+def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out):
+    from tfp_bench.evaluation import EvalConfig, evaluate, load_records
+
+    cfg_exec = _executor(schedule, horizon, e_min)
+    try:
+        cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
+                         executor=cfg_exec, workers=workers)
+        out = Path(out) if out else RUNS_DIR / f"{agent.replace(':', '_')}__{env_id.replace('/', '_')}__{track}__{schedule}"
+        already = len(load_records(out))
+        with _progress() as prog:
+            task = prog.add_task(f"eval {agent} on {env_id}", total=episodes, completed=min(already, episodes),
+                                 status=f"resumed {already}" if already else "")
+            wins = [0]
+
+            def tick(rec):
+                wins[0] += rec["success"]
+                prog.update(task, advance=1, status=f"new successes {wins[0]}")
+
+            doc = evaluate(cfg, out, on_episode=tick)
+    except ValueError as exc:
+        _fail(str(exc))
+    console.print(_results_table(doc))
+    console.print(f"results: {out / 'results.json'}")
+    return doc, out
+
+
+EnvOpt = typer.Option(DEFAULT_ENV, "--env", help="environment id (see `tfp-bench list`)")
+TrackOpt = typer.Option("state", "--track", help="obs mode: state | rgb | state+rgb")
+SchedOpt = typer.Option("adaptive", "--schedule", help="executor schedule: full | adaptive | random | jitter")
+
+
+@app.command("eval")
+def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.module:Class"),
+          env_id: str = EnvOpt, track: str = TrackOpt,
+          episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
+          schedule: str = SchedOpt, horizon: int = typer.Option(10, min=1, help="chunk horizon H"),
+          e_min: int = typer.Option(3, min=1, help="fewest executed actions per query"),
+          workers: int = typer.Option(1, min=1, help="worker processes"),
+          out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>)")) -> None:
+    """Evaluate an agent on the protocol's test seeds; resumable; writes results.json."""
+    _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out)
+
+
+@app.command("run")
+def run(agent: str = typer.Option("oracle", "--agent", help="agent name or package.module:Class"),
+        env_id: str = EnvOpt, track: str = TrackOpt,
+        episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
+        schedule: str = SchedOpt, workers: int = typer.Option(2, min=1, help="worker processes"),
+        leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
+    """Evaluate an agent, write its results and add them to the leaderboard."""
+    from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
+
+    doc, out = _evaluate(env_id, agent, track, episodes, schedule, 10, 3, workers, "")
+    root = Path(leaderboard_dir) if leaderboard_dir else DEFAULT_DIR
+    try:
+        dest = submit(out / "results.json", root)
+    except SubmissionError as exc:
+        console.print(f"[yellow]not added to the leaderboard:[/yellow]\n{escape(str(exc))}")
+        return
+    md_path, html_path = render(root)
+    console.print(f"leaderboard entry: {dest}\nrendered: {md_path}, {html_path}")
+
+
+@app.command("collect")
+def collect_(env_id: str = EnvOpt, episodes: int = typer.Option(100, min=1, help="training-seed episodes"),
+             track: str = TrackOpt, schedule: str = SchedOpt,
+             out: str = typer.Option("", help="dataset folder (default data/<env>__<track>__<schedule>__<N>)")) -> None:
+    """Collect scripted-expert demonstrations through the executor into a TensorDict memmap."""
+    from tfp_bench.dataset import collect
+
+    cfg_exec = _executor(schedule, 10, 3)
+    dest = Path(out) if out else Path("data") / f"{env_id.replace('/', '_')}__{track}__{schedule}__{episodes}"
+    try:
+        with _progress() as prog:
+            task = prog.add_task(f"collect {env_id}", total=episodes, status="")
+            meta = collect(env_id, episodes, dest, track, cfg_exec,
+                           on_episode=lambda i, r: prog.update(task, advance=1, status=f"expert ok: {r['success']}"))
+    except ValueError as exc:
+        _fail(str(exc))
+    console.print(f"{meta['episodes']} episodes, {meta['queries']} queries, expert success "
+                  f"{meta['expert_success']}/{meta['episodes']} -> {dest} (sha256 {meta['sha256'][:12]})")
+
+
+@app.command("leaderboard")
+def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
+    """Render leaderboards/LEADERBOARD.md and leaderboards/index.html."""
+    from tfp_bench.leaderboard import DEFAULT_DIR, render
+
+    md_path, html_path = render(Path(root) if root else DEFAULT_DIR)
+    console.print(f"rendered {md_path} and {html_path}")
+
+
+@app.command("submit")
+def submit_(results: str = typer.Argument(..., help="path of a results.json"),
+            root: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
+    """Validate a results file and add it to the leaderboard (every problem is listed)."""
+    from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
+
+    dest_root = Path(root) if root else DEFAULT_DIR
+    try:
+        dest = submit(results, dest_root)
+    except SubmissionError as exc:
+        console.print(f"[red]rejected[/red] {escape(results)}:")
+        for q in exc.problems:
+            console.print(f"  - {escape(q)}")
+        raise typer.Exit(1)
+    render(dest_root)
+    console.print(f"accepted -> {dest}")
 
 
 @app.command("list")
 def list_() -> None:
-    """List the registered environments and observation modes."""
+    """List environments, agents and executor schedules."""
+    from tfp_bench.agent import available_agents
     from tfp_bench.envs import ENV_IDS, MAX_EPISODE_STEPS
     from tfp_bench.envs.a1.base import OBS_MODES
+    from tfp_bench.executor import SCHEDULES
 
     table = Table(title="environments")
-    table.add_column("id")
-    table.add_column("max steps")
-    table.add_column("obs modes")
+    for col in ("id", "max steps", "obs modes"):
+        table.add_column(col)
     for env_id in ENV_IDS:
         table.add_row(env_id, str(MAX_EPISODE_STEPS[env_id]), ", ".join(OBS_MODES))
     console.print(table)
+    agents = Table(title="agents")
+    agents.add_column("name")
+    agents.add_column("class")
+    for name, target in sorted(available_agents().items()):
+        agents.add_row(name, target)
+    console.print(agents)
+    console.print(f"schedules: {', '.join(SCHEDULES)}")
+
+
+def _probe(code: str) -> tuple[bool, str]:
+    try:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return False, "timed out"
+    return r.returncode == 0, (r.stdout.strip() or r.stderr.strip().splitlines()[-1:] or [""])[-1]
 
 
 @app.command("doctor")
 def doctor() -> None:
-    """Report rendering backend and package versions, and what to do when something is missing."""
+    """Report rendering backends, the Vulkan device, versions, and what to do when something is missing."""
     from tfp_bench.envs import rendering
 
-    backend = rendering.GL_BACKEND or os.environ.get("MUJOCO_GL")
     table = Table(title="tfp-bench doctor")
-    table.add_column("check")
-    table.add_column("result")
-    table.add_column("hint")
+    for col in ("check", "result", "hint"):
+        table.add_column(col)
     ok = True
-    try:
-        import mujoco
-        import numpy as np
-
-        m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="0.1"/></worldbody></mujoco>')
-        with mujoco.Renderer(m, 32, 32) as r:
-            r.update_scene(mujoco.MjData(m))
-            px = r.render()
-        render_ok = px.shape == (32, 32, 3) and np.isfinite(px).all()
-        table.add_row("MuJoCo rendering", f"ok ({backend})" if render_ok else "failed", "")
-    except Exception as exc:  # report, never crash
-        ok = False
-        table.add_row("MuJoCo rendering", f"failed with {backend}: {exc}",
-                      "install EGL (libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6), or set MUJOCO_GL")
-    for pkg in ("torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy", "mani-skill", "sapien"):
+    backend = rendering.GL_BACKEND or os.environ.get("MUJOCO_GL")
+    good, msg = _probe("import tfp_bench, gymnasium as gym; e = gym.make('TFP/ObjectSwap-v0', obs_mode='rgb', "
+                       "image_size=(32, 32)); o, _ = e.reset(seed=0); print(o['front_rgb'].shape)")
+    table.add_row("MuJoCo rendering", f"ok ({backend})" if good else f"failed ({backend}): {escape(msg)}",
+                  "" if good else "apt-get install libegl1 libgl1-mesa-dri libosmesa6, or set MUJOCO_GL=egl|osmesa")
+    ok &= good
+    good, msg = _probe("import sapien; print(sapien.render.RenderSystem().device)")
+    table.add_row("Vulkan device (SAPIEN)", f"ok: {escape(msg)}" if good else f"none: {escape(msg)}",
+                  "" if good else escape("ManiSkill tasks need it: install Mesa >= 25 lavapipe from bookworm-backports "
+                                         "(scripts/setup.sh does it as root with TFP_EXTRAS=dev,maniskill)"))
+    for pkg in ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy", "mani-skill", "sapien"):
         try:
             table.add_row(pkg, md.version(pkg), "")
         except md.PackageNotFoundError:
-            table.add_row(pkg, "not installed", escape("pip install -e '.[maniskill]'") if pkg in ("mani-skill", "sapien") else "reinstall tfp-bench")
+            hint = "pip install -e '.[maniskill]'" if pkg in ("mani-skill", "sapien") else "bash scripts/setup.sh"
+            table.add_row(pkg, "not installed", escape(hint))
     console.print(table)
     if not ok:
         raise typer.Exit(1)

@@ -1,0 +1,167 @@
+"""The agent interface every policy implements, and how agents are found by name.
+
+An agent is driven once per query by the executor's loop::
+
+    agent = make_agent("oracle", AgentContext(env_id=..., obs_mode=..., ...))
+    agent.bind_env(env)            # privileged agents only (the scripted oracle)
+    agent.reset(seed)              # at each episode start (after env.reset)
+    chunk = agent.act(obs, dt, instruction)   # (H, Da) float
+    agent.memory_state()           # (d_h,) belief for analysis, or None
+
+``dt`` is the seconds elapsed since the previous query (``H * control_dt`` at the first,
+see ``tfp_bench.executor``). Agents written outside this repository plug in through a
+Python entry point in the group ``tfp_bench.agents`` (``name = "pkg.module:Class"``) or
+directly as ``--agent pkg.module:Class``; the class is called with an ``AgentContext``.
+Learned agents batch internally (TensorDict modules); this interface is per-episode so
+that evaluation workers stay independent and resumable.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata as md
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+ENTRY_POINT_GROUP = "tfp_bench.agents"
+
+
+@dataclass(frozen=True)
+class AgentContext:
+    """What an agent is told when it is built.
+
+    Attributes:
+        env_id: the task id (e.g. ``TFP/ObjectSwap-v0``).
+        obs_mode: the track (``state``, ``rgb``, ``state+rgb``).
+        horizon: H, rows of each chunk.
+        action_low, action_high: per-step action bounds (Da,).
+        control_dt: seconds per control step.
+        options: agent-specific settings (e.g. a checkpoint path).
+    """
+
+    env_id: str
+    obs_mode: str
+    horizon: int
+    action_low: tuple[float, ...]
+    action_high: tuple[float, ...]
+    control_dt: float
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_low)
+
+
+class Agent(ABC):
+    """Base class of agents (see the module doc for the call order)."""
+
+    #: name recorded in results files
+    name: str = "agent"
+    #: privileged agents get ``bind_env`` with the simulator (never allowed on leaderboards
+    #: as a policy; the oracle is the scripted-expert reference)
+    privileged: bool = False
+
+    def __init__(self, ctx: AgentContext) -> None:
+        self.ctx = ctx
+
+    def bind_env(self, env) -> None:
+        """Called once with the raw env for privileged agents; ignored otherwise."""
+
+    @abstractmethod
+    def reset(self, seed: int) -> None:
+        """Start a new episode (clear memory; seed any sampling from ``seed``)."""
+
+    @abstractmethod
+    def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:
+        """A chunk (H, Da) for the current observation and elapsed interval ``dt`` (s)."""
+
+    def memory_state(self) -> np.ndarray | None:
+        """The current belief (d_h,), or None for memoryless agents."""
+        return None
+
+    def config(self) -> dict[str, Any]:
+        """Settings that define the agent, recorded (and hashed) in results."""
+        return {}
+
+    def checkpoint_path(self) -> str | None:
+        """Path of the weights used, hashed into results; None for scripted agents."""
+        return None
+
+
+class AgentError(ValueError):
+    """An agent returned something the executor cannot run."""
+
+
+def check_chunk(agent_name: str, chunk: Any, horizon: int, action_dim: int) -> np.ndarray:
+    """``chunk`` as float64 (H, Da) or AgentError naming the agent and the problem."""
+    try:
+        arr = np.asarray(chunk, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise AgentError(f"agent {agent_name!r} returned a chunk that is not a numeric array "
+                         f"(expected shape ({horizon}, {action_dim})): {exc}") from exc
+    if arr.shape != (horizon, action_dim):
+        raise AgentError(f"agent {agent_name!r} returned a chunk of shape {arr.shape}; "
+                         f"expected (H, Da) = ({horizon}, {action_dim})")
+    if not np.isfinite(arr).all():
+        rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
+        raise AgentError(f"agent {agent_name!r} returned a chunk with NaN or inf in rows {rows}")
+    return arr
+
+
+# ------------------------------------------------------------------ registry
+_BUILTIN: dict[str, str] = {
+    "oracle": "tfp_bench.agents.scripted:OracleAgent",
+    "random": "tfp_bench.agents.scripted:RandomAgent",
+}
+
+
+def register_builtin(name: str, target: str) -> None:
+    """Add a built-in agent (``module:Class``) under ``name``."""
+    _BUILTIN[name] = target
+
+
+def available_agents() -> dict[str, str]:
+    """Agent name -> ``module:Class`` for built-ins and installed entry points."""
+    out = dict(_BUILTIN)
+    for ep in md.entry_points(group=ENTRY_POINT_GROUP):
+        out.setdefault(ep.name, ep.value)
+    return out
+
+
+def _load(target: str) -> Callable[[AgentContext], Agent]:
+    module, _, attr = target.partition(":")
+    if not module or not attr:
+        raise ValueError(f"agent target must look like 'package.module:Class', got {target!r}")
+    try:
+        obj = importlib.import_module(module)
+    except ImportError as exc:
+        raise ValueError(f"cannot import agent module {module!r} (from {target!r}): {exc}") from exc
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"module {module!r} has no attribute {attr!r} (from {target!r})")
+        obj = getattr(obj, part)
+    return obj
+
+
+def resolve_agent(name: str) -> Callable[[AgentContext], Agent]:
+    """The agent class for a registered name or a ``module:Class`` target."""
+    agents = available_agents()
+    if name in agents:
+        return _load(agents[name])
+    if ":" in name:
+        return _load(name)
+    raise ValueError(f"unknown agent {name!r}; valid agents: {', '.join(sorted(agents))} "
+                     f"(or 'package.module:Class')")
+
+
+def make_agent(name: str, ctx: AgentContext) -> Agent:
+    """Build an agent by name or ``module:Class``."""
+    cls = resolve_agent(name)
+    agent = cls(ctx)
+    if not isinstance(agent, Agent):
+        raise ValueError(f"{name!r} built a {type(agent).__name__}, which is not a tfp_bench.agent.Agent")
+    return agent

@@ -1,0 +1,104 @@
+"""Demonstration datasets: the scripted experts run through the shared executor (with the
+schedule used for training) on the protocol's training seeds, stored as a TensorDict
+memmap with one row per query.
+
+Row fields (batch [N] = all queries of all episodes, in episode then query order):
+  track observation keys (``proprio``, ``objects``, ``fixtures`` / ``front_rgb``, ...),
+  ``dt`` (1,) seconds since the previous query (``H * control_dt`` at a first query),
+  ``is_init`` (1,) first query of an episode, ``chunk`` (H, Da) the expert's full chunk
+  (the training target), ``executed`` () how many of its rows were run, ``episode`` ()
+  episode index, ``query`` () query index within it, ``instruction_id`` () index into
+  ``meta.json["instructions"]``, and privileged ``stage`` / ``success`` at the query
+  (analysis only, never a model input).
+``meta.json`` beside it holds the env, track, executor settings, seeds, instructions and
+the dataset's sha256 (over every field's bytes in key order).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+from tfp_bench.executor import ExecutorConfig
+from tfp_bench.harness import Session
+from tfp_bench.io import write_json_atomic
+from tfp_bench.protocol import train_seeds
+
+ROW_KEYS_FIXED = ("dt", "is_init", "chunk", "executed", "episode", "query", "instruction_id", "stage", "success")
+
+
+def dataset_hash(td: TensorDict) -> str:
+    h = hashlib.sha256()
+    for key in sorted(td.keys()):
+        t = td.get(key).contiguous()
+        h.update(key.encode())
+        h.update(t.numpy().tobytes())
+    return h.hexdigest()
+
+
+def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
+            executor: ExecutorConfig = ExecutorConfig(),
+            on_episode: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Collect ``episodes`` expert episodes into folder ``out``; returns its meta."""
+    out = Path(out)
+    session = Session.build(env_id, track, "oracle", executor)
+    obs_keys = [k for k in session.policy.obs_keys if k != "instruction"]
+    seeds = train_seeds(episodes)
+    parts, instructions, outcomes = [], [], []
+    for i, seed in enumerate(seeds):
+        record, roll = session.run_episode(seed)
+        t = roll.batch_size[0]
+        instr = str(session.chunked.unwrapped.instruction)
+        if instr not in instructions:
+            instructions.append(instr)
+        row = TensorDict({k: roll.get(k) for k in obs_keys}, batch_size=[t])
+        row.set("dt", roll.get("dt"))
+        row.set("is_init", roll.get("is_init"))
+        row.set("chunk", roll.get("action"))
+        row.set("executed", roll.get(("next", "executed")))
+        row.set("episode", torch.full((t,), i, dtype=torch.int64))
+        row.set("query", torch.arange(t, dtype=torch.int64))
+        row.set("instruction_id", torch.full((t,), instructions.index(instr), dtype=torch.int64))
+        row.set("stage", roll.get("stage"))
+        row.set("success", roll.get("success"))
+        parts.append(row)
+        outcomes.append(record)
+        if on_episode is not None:
+            on_episode(i, record)
+    session.close()
+    data = torch.cat(parts, dim=0)
+    tmp = out.with_name(out.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    data.memmap_(str(tmp / "data"))
+    meta = {
+        "env_id": env_id, "track": track, "executor": executor.to_dict(),
+        "control_dt": session.chunked.control_dt, "horizon": executor.horizon,
+        "seeds": seeds, "episodes": len(seeds), "queries": int(data.batch_size[0]),
+        "instructions": instructions, "obs_keys": obs_keys,
+        "expert_success": sum(o["success"] for o in outcomes),
+        "sha256": dataset_hash(data),
+    }
+    write_json_atomic(tmp / "meta.json", meta)
+    if out.exists():
+        shutil.rmtree(out)
+    tmp.rename(out)
+    return meta
+
+
+def load_dataset(path: str | Path) -> tuple[TensorDict, dict[str, Any]]:
+    """(rows, meta) of a collected dataset; ValueError naming the path when it is not one."""
+    path = Path(path)
+    meta_path = path / "meta.json"
+    if not meta_path.exists():
+        raise ValueError(f"{path} is not a tfp-bench dataset (no meta.json); create one with `tfp-bench collect`")
+    meta = json.loads(meta_path.read_text())
+    data = TensorDict.load_memmap(str(path / "data"))
+    return data, meta

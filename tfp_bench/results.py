@@ -1,0 +1,109 @@
+"""The versioned ``results.json`` schema: building a results file from episode records,
+and comparing two results.
+
+Schema ``tfp-bench/results`` version 1 (top-level keys):
+  ``schema``, ``schema_version``; ``env`` {id, version, max_episode_steps}; ``track``
+  (obs mode); ``agent`` {name, config, config_hash, checkpoint_sha256, privileged};
+  ``executor`` {schedule, params, control_dt}; ``seeds`` (the episode seeds, in order);
+  ``episodes`` [{seed, success, steps, queries, dt_mean, dt_std, dt_cv, failure_tag}];
+  ``summary`` {episodes, successes, success_rate, wilson95: [low, high]};
+  ``code`` {package_version, git_commit, git_dirty}; ``packages`` {name: version};
+  ``machine`` {platform, python, cpu_count}; ``created`` (UTC ISO time, the only field
+  that differs between two runs with the same seeds on one machine).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import importlib.metadata as md
+import os
+import platform
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from tfp_bench.io import canonical_json
+from tfp_bench.stats import Interval, difference_interval, wilson_interval
+
+SCHEMA = "tfp-bench/results"
+SCHEMA_VERSION = 1
+FAILURE_TAGS: tuple[str, ...] = ("Stage", "Repeat", "Target", "Exec")
+RECORDED_PACKAGES: tuple[str, ...] = ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy")
+EPISODE_FIELDS: tuple[str, ...] = ("seed", "success", "steps", "queries", "dt_mean", "dt_std", "dt_cv", "failure_tag")
+
+
+def config_hash(config: dict[str, Any]) -> str:
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()
+
+
+def file_sha256(path: str | os.PathLike | None) -> str | None:
+    if path is None:
+        return None
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def code_version() -> dict[str, Any]:
+    root = Path(__file__).resolve().parent.parent
+    commit, dirty = None, None
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                                check=True, timeout=10).stdout.strip()
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                capture_output=True, text=True, check=True, timeout=10).stdout
+        dirty = bool(status.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"package_version": _version("tfp-bench"), "git_commit": commit, "git_dirty": dirty}
+
+
+def _version(pkg: str) -> str | None:
+    try:
+        return md.version(pkg)
+    except md.PackageNotFoundError:
+        return None
+
+
+def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    n = len(episodes)
+    wins = sum(bool(e["success"]) for e in episodes)
+    ci = wilson_interval(wins, n)
+    return {"episodes": n, "successes": wins, "success_rate": wins / n, "wilson95": [ci.low, ci.high]}
+
+
+def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name: str,
+                  agent_config: dict[str, Any], checkpoint: str | None, privileged: bool,
+                  executor_params: dict[str, Any], control_dt: float, seeds: list[int],
+                  episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """A results document; ``episodes`` must be one record per seed, in seed order."""
+    by_seed = {e["seed"]: e for e in episodes}
+    if sorted(by_seed) != sorted(seeds) or len(episodes) != len(seeds):
+        raise ValueError(f"episode records do not match the seeds: {len(episodes)} records for {len(seeds)} seeds")
+    ordered = [{k: by_seed[s][k] for k in EPISODE_FIELDS} for s in seeds]
+    return {
+        "schema": SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "env": {"id": env_id, "version": env_id.rsplit("-", 1)[-1], "max_episode_steps": max_episode_steps},
+        "track": track,
+        "agent": {"name": agent_name, "config": agent_config, "config_hash": config_hash(agent_config),
+                  "checkpoint_sha256": file_sha256(checkpoint), "privileged": privileged},
+        "executor": {"schedule": executor_params["schedule"], "params": executor_params, "control_dt": control_dt},
+        "seeds": list(seeds),
+        "episodes": ordered,
+        "summary": summarize(ordered),
+        "code": code_version(),
+        "packages": {p: _version(p) for p in RECORDED_PACKAGES},
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "cpu_count": os.cpu_count()},
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def compare(results: dict[str, Any], baseline: dict[str, Any]) -> Interval:
+    """Difference in success rate (results - baseline) with a two-proportion 95% interval."""
+    a, b = results["summary"], baseline["summary"]
+    return difference_interval(a["successes"], a["episodes"], b["successes"], b["episodes"])
