@@ -1,0 +1,106 @@
+"""Executor overhead and evaluation parallelism, each measured in one run.
+
+    .venv/bin/python benchmarks/harness_throughput.py [--episodes 6]
+
+1. Episodes/s stepping the env directly vs through the ``full``-schedule ChunkExecutor
+   vs through the whole TorchRL harness (GymWrapper + InitTracker + policy module),
+   all replaying the same recorded expert actions (target: overhead <= 5%).
+2. Evaluation episodes/s of the oracle with 2 workers vs 1 on the state track
+   (target >= 1.6x on 2 cores). The cores are shared and noisy: read the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import tfp_bench  # noqa: F401  (first: headless GL backend)
+
+import gymnasium as gym
+import numpy as np
+
+from tfp_bench.agent import Agent
+from tfp_bench.envs import expert_rng, make_expert
+from tfp_bench.evaluation import EvalConfig, evaluate
+from tfp_bench.executor import ChunkExecutor, ExecutorConfig
+from tfp_bench.harness import AgentPolicy, make_env
+
+ENV = "TFP/ObjectSwap-v0"
+H = 10
+
+
+def record_actions(seed: int) -> np.ndarray:
+    env = gym.make(ENV)
+    env.reset(seed=seed)
+    ex = make_expert(ENV, expert_rng(seed))
+    ex.reset(env)
+    acts = np.stack([ex.act(env) for _ in range(env.spec.max_episode_steps)])
+    env.close()
+    return acts
+
+
+class Replay(Agent):
+    name = "replay"
+
+    def __init__(self, actions):
+        self.actions, self.i = actions, 0
+
+    def reset(self, seed):
+        self.i = 0
+
+    def act(self, obs, dt, instruction):
+        c = self.actions[self.i:self.i + H]
+        self.i += H
+        return c
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=6)
+    args = p.parse_args()
+    seeds = list(range(args.episodes))
+    acts = {s: record_actions(s) for s in seeds}
+
+    env = gym.make(ENV)
+    t0 = time.perf_counter()
+    for s in seeds:
+        env.reset(seed=s)
+        for a in acts[s]:
+            env.step(a)
+    direct = len(seeds) / (time.perf_counter() - t0)
+
+    chunked = ChunkExecutor(gym.make(ENV), ExecutorConfig(schedule="full", horizon=H))
+    t0 = time.perf_counter()
+    for s in seeds:
+        chunked.reset(seed=s)
+        for i in range(0, len(acts[s]), H):
+            chunked.step(acts[s][i:i + H])
+    wrapper = len(seeds) / (time.perf_counter() - t0)
+
+    tenv, inner = make_env(ENV, "state", ExecutorConfig(schedule="full", horizon=H))
+    policy = AgentPolicy(Replay(None), [k for k in inner.observation_space.spaces if k != "dt"], H, 7)
+    t0 = time.perf_counter()
+    for s in seeds:
+        policy.agent.actions = acts[s]
+        td = tenv.reset(seed=s)
+        tenv.rollout(1000, policy=policy, auto_reset=False, tensordict=td, break_when_any_done=True)
+    torchrl = len(seeds) / (time.perf_counter() - t0)
+
+    print(f"episodes/s  direct {direct:.2f}  executor {wrapper:.2f}  torchrl-harness {torchrl:.2f}")
+    print(f"overhead    executor {100 * (direct / wrapper - 1):+.1f}%   torchrl-harness {100 * (direct / torchrl - 1):+.1f}%"
+          "   (target <= 5%)")
+
+    n = max(4, 2 * args.episodes)
+    rates = {}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            evaluate(EvalConfig(env_id=ENV, agent="oracle", episodes=n, workers=workers), d)
+            rates[workers] = n / (time.perf_counter() - t0)
+    print(f"evaluation  1 worker {rates[1]:.2f} ep/s   2 workers {rates[2]:.2f} ep/s   "
+          f"speed-up {rates[2] / rates[1]:.2f}x (target >= 1.6x; includes worker start-up)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,42 @@
+"""The command line, driven in-process."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from tfp_bench.cli import app
+
+runner = CliRunner()
+
+
+def test_list_shows_envs_agents_schedules():
+    r = runner.invoke(app, ["list"])
+    assert r.exit_code == 0
+    for word in ("TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0", "oracle", "random", "jitter"):
+        assert word in r.output
+
+
+def test_eval_writes_results_and_submit_rejects_short_runs(tmp_path):
+    out = tmp_path / "run"
+    r = runner.invoke(app, ["eval", "--agent", "oracle", "--episodes", "2", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["summary"]["successes"] == 2
+    r = runner.invoke(app, ["submit", str(out / "results.json"), "--root", str(tmp_path / "lb")])
+    assert r.exit_code == 1
+    assert "seeds: 2 episodes, the protocol needs at least 100" in r.output
+
+
+def test_unknown_agent_and_schedule_are_clear_errors():
+    r = runner.invoke(app, ["eval", "--agent", "nope", "--episodes", "1"])
+    assert r.exit_code == 2 and "unknown agent 'nope'; valid agents:" in r.output
+    r = runner.invoke(app, ["eval", "--agent", "random", "--schedule", "often"])
+    assert r.exit_code == 2 and "unknown schedule 'often'; valid schedules:" in r.output
+
+
+def test_collect(tmp_path):
+    r = runner.invoke(app, ["collect", "--env", "TFP/ObjectSwap-v0", "--episodes", "1", "--out", str(tmp_path / "d")])
+    assert r.exit_code == 0, r.output
+    assert "expert success 1/1" in r.output

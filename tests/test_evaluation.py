@@ -1,0 +1,93 @@
+"""Evaluation runs: determinism, workers, resume after a kill, errors, oracle success."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tfp_bench.agent import AgentError
+from tfp_bench.evaluation import EvalConfig, evaluate, load_records
+from tfp_bench.executor import ExecutorConfig
+from tfp_bench.harness import Session
+from tfp_bench.protocol import test_seeds as eval_seeds, train_seeds
+
+
+def _strip(doc):
+    return {k: v for k, v in doc.items() if k != "created"}
+
+
+def test_train_and_test_seeds_are_disjoint():
+    assert not set(train_seeds(10_000)) & set(eval_seeds(10_000))
+
+
+def test_same_seeds_give_identical_results_and_workers_do_not_matter(tmp_path):
+    cfg = EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=3)
+    a = evaluate(cfg, tmp_path / "a")
+    b = evaluate(cfg, tmp_path / "b")
+    c = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=3, workers=2), tmp_path / "c")
+    assert _strip(a) == _strip(b) == _strip(c)
+    assert a["seeds"] == eval_seeds(3)
+    assert (tmp_path / "a" / "results.json").exists()
+
+
+def test_resume_after_kill_neither_loses_nor_repeats(tmp_path):
+    out = tmp_path / "run"
+    code = ("from tfp_bench.evaluation import EvalConfig, evaluate; "
+            f"evaluate(EvalConfig(env_id='TFP/ObjectSwap-v0', agent='random', episodes=4), {str(out)!r})")
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "episodes").glob("*.json"))) < 1:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = load_records(out)
+    assert 1 <= len(before) < 4, "the kill should land mid-run"
+    assert not (out / "results.json").exists()
+    # a half-written record (as if killed mid-write without the atomic rename) is re-run
+    (out / "episodes" / "garbage.json").write_text("{not json")
+    ran = []
+    resumed = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=4), out,
+                       on_episode=lambda r: ran.append(r["seed"]))
+    assert sorted(ran) == sorted(set(eval_seeds(4)) - set(before))
+    fresh = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=4), tmp_path / "fresh")
+    assert _strip(resumed) == _strip(fresh)
+
+
+def test_unknown_names_list_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown env id 'TFP/Nope-v0'; valid ids"):
+        Session.build("TFP/Nope-v0", "state", "random", ExecutorConfig())
+    with pytest.raises(ValueError, match=r"unknown agent 'nope'; valid agents: oracle, random"):
+        Session.build("TFP/ObjectSwap-v0", "state", "nope", ExecutorConfig())
+    with pytest.raises(ValueError, match=r"unknown track/obs_mode 'depth'"):
+        Session.build("TFP/ObjectSwap-v0", "depth", "random", ExecutorConfig())
+
+
+def test_plugin_agent_by_module_class_and_bad_chunks_name_the_agent():
+    s = Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:HoldHomeAgent", ExecutorConfig())
+    record, td = s.run_episode(eval_seeds(1)[0])
+    assert record["queries"] == td.batch_size[0] == s.agent.queries
+    assert record["steps"] == 450 and not record["success"]
+    assert td.get("is_init")[0].item() and not td.get("is_init")[1:].any()
+    s = Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NaNAgent", ExecutorConfig())
+    with pytest.raises(AgentError, match=r"agent 'nan-agent' returned a chunk with NaN or inf in rows \[2\]"):
+        s.run_episode(0)
+    with pytest.raises(ValueError, match=r"not a tfp_bench.agent.Agent"):
+        Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NotAnAgent", ExecutorConfig())
+    with pytest.raises(ValueError, match=r"has no attribute 'Missing'"):
+        Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:Missing", ExecutorConfig())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0"])
+def test_oracle_through_the_executor_keeps_the_expert_success(env_id, tmp_path):
+    doc = evaluate(EvalConfig(env_id=env_id, agent="oracle", episodes=100, workers=2), tmp_path)
+    assert doc["summary"]["successes"] >= 98
+    assert doc["agent"]["privileged"]
+    cvs = [e["dt_cv"] for e in doc["episodes"]]
+    assert min(cvs) > 0, "the adaptive schedule should make query intervals irregular"
