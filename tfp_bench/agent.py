@@ -116,6 +116,12 @@ def check_chunk(agent_name: str, chunk: Any, horizon: int, action_dim: int) -> n
 _BUILTIN: dict[str, str] = {
     "oracle": "tfp_bench.agents.scripted:OracleAgent",
     "random": "tfp_bench.agents.scripted:RandomAgent",
+    "tfp": "tfp_bench.agents.learned:TFPAgent",
+    "tfp-no-dt": "tfp_bench.agents.learned:TFPNoDtAgent",
+    "gru": "tfp_bench.agents.learned:GRUAgent",
+    "s4d": "tfp_bench.agents.learned:S4DAgent",
+    "fixed-decay": "tfp_bench.agents.learned:FixedDecayAgent",
+    "reactive": "tfp_bench.agents.learned:ReactiveAgent",
 }
 
 

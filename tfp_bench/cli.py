@@ -102,15 +102,86 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
     _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out)
 
 
+def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
+    return Path("data") / f"{env_id.replace('/', '_')}__{track}__{schedule}__{episodes}"
+
+
+def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) -> dict:
+    from tfp_bench.dataset import collect
+
+    cfg_exec = _executor(schedule, 10, 3)
+    try:
+        with _progress() as prog:
+            task = prog.add_task(f"collect {env_id}", total=episodes, status="")
+            meta = collect(env_id, episodes, dest, track, cfg_exec,
+                           on_episode=lambda i, r: prog.update(task, advance=1, status=f"expert ok: {r['success']}"))
+    except ValueError as exc:
+        _fail(str(exc))
+    console.print(f"{meta['episodes']} episodes, {meta['queries']} queries, expert success "
+                  f"{meta['expert_success']}/{meta['episodes']} -> {dest} (sha256 {meta['sha256'][:12]})")
+    return meta
+
+
+def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: int) -> Path:
+    from tfp_bench.training import TrainConfig, train
+
+    try:
+        cfg = TrainConfig(steps=steps, mode=mode, seed=seed, log_every=max(1, min(100, steps // 20)))
+        with _progress() as prog:
+            task = prog.add_task(f"train {agent} ({mode})", total=steps, status="")
+            path = train(dataset, agent, out, cfg, on_log=lambda e: prog.update(
+                task, completed=e["step"], status=f"loss {e['loss']:.4f}  {e['chunks_per_s']:.0f} chunks/s"))
+    except ValueError as exc:
+        _fail(str(exc))
+    console.print(f"checkpoint: {path}")
+    return path
+
+
+BUDGETS = {"quick": {"demos": 100, "steps": 3000}, "full": {"demos": 300, "steps": 12000}}
+LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
+
+
+@app.command("train")
+def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LEARNED)}"),
+           env_id: str = EnvOpt, track: str = TrackOpt,
+           budget: str = typer.Option("quick", help="quick (100 demos, 3000 steps) | full (300 demos, 12000 steps)"),
+           steps: int = typer.Option(0, min=0, help="override the budget's optimiser steps"),
+           mode: str = typer.Option("eatb", help="eatb | shuffled | full-episode"),
+           seed: int = typer.Option(0, help="training seed"),
+           out: str = typer.Option("", help="checkpoint path (default checkpoints/<env>__<track>__<agent>.pt)")) -> None:
+    """Train a memory agent by imitation on the scripted expert's demos (collected if missing)."""
+    from tfp_bench.checkpoint import default_path
+
+    if agent not in LEARNED:
+        _fail(f"unknown agent {agent!r} for training; valid: {', '.join(LEARNED)}")
+    if budget not in BUDGETS:
+        _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
+    b = BUDGETS[budget]
+    data = _dataset_dir(env_id, track, "adaptive", b["demos"])
+    if not (data / "meta.json").exists():
+        _collect(env_id, b["demos"], track, "adaptive", data)
+    _train(agent, data, Path(out) if out else default_path(agent, env_id, track), steps or b["steps"], mode, seed)
+
+
 @app.command("run")
 def run(agent: str = typer.Option("oracle", "--agent", help="agent name or package.module:Class"),
         env_id: str = EnvOpt, track: str = TrackOpt,
         episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
         schedule: str = SchedOpt, workers: int = typer.Option(2, min=1, help="worker processes"),
+        budget: str = typer.Option("quick", help="training budget for learned agents: quick | full"),
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
-    """Evaluate an agent, write its results and add them to the leaderboard."""
+    """Collect demos and train if needed (learned agents), evaluate, write results, update the leaderboard."""
+    from tfp_bench.checkpoint import default_path
     from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
 
+    if agent in LEARNED and not default_path(agent, env_id, track).exists():
+        if budget not in BUDGETS:
+            _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
+        b = BUDGETS[budget]
+        data = _dataset_dir(env_id, track, "adaptive", b["demos"])
+        if not (data / "meta.json").exists():
+            _collect(env_id, b["demos"], track, "adaptive", data)
+        _train(agent, data, default_path(agent, env_id, track), b["steps"], "eatb", 0)
     doc, out = _evaluate(env_id, agent, track, episodes, schedule, 10, 3, workers, "")
     root = Path(leaderboard_dir) if leaderboard_dir else DEFAULT_DIR
     try:
@@ -127,19 +198,7 @@ def collect_(env_id: str = EnvOpt, episodes: int = typer.Option(100, min=1, help
              track: str = TrackOpt, schedule: str = SchedOpt,
              out: str = typer.Option("", help="dataset folder (default data/<env>__<track>__<schedule>__<N>)")) -> None:
     """Collect scripted-expert demonstrations through the executor into a TensorDict memmap."""
-    from tfp_bench.dataset import collect
-
-    cfg_exec = _executor(schedule, 10, 3)
-    dest = Path(out) if out else Path("data") / f"{env_id.replace('/', '_')}__{track}__{schedule}__{episodes}"
-    try:
-        with _progress() as prog:
-            task = prog.add_task(f"collect {env_id}", total=episodes, status="")
-            meta = collect(env_id, episodes, dest, track, cfg_exec,
-                           on_episode=lambda i, r: prog.update(task, advance=1, status=f"expert ok: {r['success']}"))
-    except ValueError as exc:
-        _fail(str(exc))
-    console.print(f"{meta['episodes']} episodes, {meta['queries']} queries, expert success "
-                  f"{meta['expert_success']}/{meta['episodes']} -> {dest} (sha256 {meta['sha256'][:12]})")
+    _collect(env_id, episodes, track, schedule, Path(out) if out else _dataset_dir(env_id, track, schedule, episodes))
 
 
 @app.command("leaderboard")

@@ -56,7 +56,11 @@ _SESSION = None  # per worker process
 
 def _init_worker(cfg: EvalConfig) -> None:
     global _SESSION
+    import torch
+
     from tfp_bench.harness import Session
+
+    torch.set_num_threads(1)  # one core per worker: no oversubscription
 
     _SESSION = Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options)
 

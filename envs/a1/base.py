@@ -40,12 +40,14 @@ PROPRIO_DIM: int = N_ARM + 1
 
 
 _LIVE_ENVS: "weakref.WeakSet[A1TaskEnv]" = weakref.WeakSet()
+_EXIT_HOOK = False
 
 
-@atexit.register
 def _close_renderers() -> None:
-    # GL contexts must be freed before the interpreter tears EGL down, or their
-    # finalisers print errors at exit.
+    # GL contexts must be freed before MuJoCo tears EGL down at exit, or their finalisers
+    # print errors. Registered after the first renderer exists, i.e. after mujoco's own
+    # GL module registered its exit hook, so (exit hooks run last-in first-out) this runs
+    # before it.
     for env in list(_LIVE_ENVS):
         env.close()
 
@@ -212,16 +214,18 @@ class A1TaskEnv(gym.Env):
         """Mean finger travel in metres (0 closed, 0.03 fully open)."""
         return float(self.data.qpos[self._finger_qadr].mean())
 
+    def _update_pad_contacts(self) -> None:
+        """Geoms touching each finger pad now (one vectorised pass per step)."""
+        pairs = self.data.contact.geom[: self.data.ncon]
+        touch = []
+        for pad in self._pad_geoms:
+            hit = (pairs == pad).any(axis=1)
+            touch.append(set(pairs[hit].reshape(-1).tolist()) - {pad})
+        self._pad_touch = tuple(touch)
+
     def touching_pads(self, geom: int) -> tuple[bool, bool]:
         """Whether the left and right finger pads touch ``geom`` now."""
-        left = right = False
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            pair = (c.geom1, c.geom2)
-            if geom in pair:
-                left |= self._pad_geoms[0] in pair
-                right |= self._pad_geoms[1] in pair
-        return left, right
+        return geom in self._pad_touch[0], geom in self._pad_touch[1]
 
     def arm_at_home(self) -> bool:
         """Arm within ``home_tolerance`` of home on every joint, gripper open, at rest."""
@@ -268,6 +272,7 @@ class A1TaskEnv(gym.Env):
         self._good_qpos[:] = self.data.qpos
         self._good_qvel[:] = self.data.qvel
         self._elapsed = 0
+        self._update_pad_contacts()
         self._after_step()
         info = self._info(physics_unstable=False)
         return self._observation(), info
@@ -307,6 +312,7 @@ class A1TaskEnv(gym.Env):
             self._good_qpos[:] = self.data.qpos
             self._good_qvel[:] = self.data.qvel
         self._elapsed += 1
+        self._update_pad_contacts()
         self._after_step()
         info = self._info(physics_unstable=unstable)
         reward = float(info["success"])
@@ -346,6 +352,10 @@ class A1TaskEnv(gym.Env):
                     f"{os.environ.get('MUJOCO_GL')!r}): import tfp_bench before mujoco so it can choose "
                     f"EGL/OSMesa, or set MUJOCO_GL=egl; `tfp-bench doctor` checks the backends") from exc
             _LIVE_ENVS.add(self)
+            global _EXIT_HOOK
+            if not _EXIT_HOOK:
+                atexit.register(_close_renderers)
+                _EXIT_HOOK = True
             self._scene_option = mujoco.MjvOption()
             self._scene_option.geomgroup[:] = (1, 1, 1, 0, 0, 0)  # hide sites' group and helpers
         self._renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)

@@ -1,0 +1,76 @@
+"""Typed, frozen configs of the memory agents: one shared architecture, the memory swapped."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from .memory import MEMORIES
+
+AGENT_NAMES: tuple[str, ...] = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """The policy: observation encoder -> memory -> AdaLN flow-matching chunk decoder.
+
+    Attributes:
+        memory: one of ``memory.MEMORIES`` (the agent's name selects it).
+        d_h: belief size (256 as in the paper; 0 for ``reactive``).
+        d_x: observation summary size.
+        enc_hidden: hidden width of the state MLP.
+        instr_dim: instruction token embedding size.
+        dec_width: decoder width.
+        dec_blocks: AdaLN residual blocks in the decoder.
+        horizon: H, chunk length.
+        action_dim: Da.
+        euler_steps: flow integration steps at sampling time.
+        nominal_dt: the constant step of ``tfp-no-dt`` and S4D's fixed step (s).
+        max_tokens: instruction length in tokens (longer is truncated).
+        relative_actions: predict the arm targets of a chunk relative to the current joint
+            positions (the first ``arm_dims`` entries of the state), added back when
+            sampling; the gripper command stays absolute.
+        arm_dims: number of arm joints at the front of both the action and the state.
+    """
+
+    memory: str = "tfp"
+    d_h: int = 256
+    d_x: int = 256
+    enc_hidden: int = 256
+    instr_dim: int = 32
+    dec_width: int = 256
+    dec_blocks: int = 3
+    horizon: int = 10
+    action_dim: int = 7
+    euler_steps: int = 10
+    nominal_dt: float = 0.5
+    max_tokens: int = 12
+    relative_actions: bool = True
+    arm_dims: int = 6
+
+    def __post_init__(self) -> None:
+        if self.memory not in MEMORIES:
+            raise ValueError(f"PolicyConfig.memory: unknown {self.memory!r}; valid: {', '.join(MEMORIES)}")
+        for name in ("d_x", "enc_hidden", "instr_dim", "dec_width", "dec_blocks", "horizon", "action_dim",
+                     "euler_steps", "max_tokens"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PolicyConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.memory == "reactive" and self.d_h != 0:
+            raise ValueError(f"PolicyConfig.d_h must be 0 for the reactive agent, got {self.d_h}")
+        if self.memory != "reactive" and self.d_h < 2:
+            raise ValueError(f"PolicyConfig.d_h must be >= 2 for memory {self.memory!r}, got {self.d_h}")
+        if self.nominal_dt <= 0:
+            raise ValueError(f"PolicyConfig.nominal_dt must be > 0, got {self.nominal_dt}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def config_for(agent: str, **overrides) -> PolicyConfig:
+    """The PolicyConfig of a named agent (``tfp``, ``gru``, ..., ``reactive``)."""
+    if agent not in AGENT_NAMES:
+        raise ValueError(f"unknown agent {agent!r}; valid memory agents: {', '.join(AGENT_NAMES)}")
+    base = {"memory": agent}
+    if agent == "reactive":
+        base["d_h"] = 0
+    base.update(overrides)
+    return PolicyConfig(**base)

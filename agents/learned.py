@@ -1,0 +1,90 @@
+"""The learned memory agents (tfp, tfp-no-dt, gru, s4d, fixed-decay, reactive) as
+:class:`tfp_bench.agent.Agent` s, loaded from a checkpoint."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+
+from tfp_bench.agent import Agent, AgentContext
+from tfp_bench.checkpoint import default_path, load_checkpoint
+
+from .features import flatten_state, tokenize
+
+SAMPLE_STREAM = 17
+
+
+class LearnedAgent(Agent):
+    """A trained MemoryPolicy: per query, encode -> memory step with the measured dt ->
+    sample a chunk (10 Euler steps) with a generator seeded by the episode seed.
+    ``ctx.options["checkpoint"]`` names the weights (default ``checkpoints/<env>__<track>__<agent>.pt``)."""
+
+    memory_kind = "tfp"
+
+    def __init__(self, ctx: AgentContext) -> None:
+        super().__init__(ctx)
+        from tfp_bench.training import build_policy
+
+        self.name = self.memory_kind
+        path = ctx.options.get("checkpoint") or default_path(self.name, ctx.env_id, ctx.obs_mode)
+        if not ctx.options.get("checkpoint") and not path.exists():
+            raise ValueError(f"no checkpoint for agent {self.name!r} on {ctx.env_id} ({ctx.obs_mode} track) at "
+                             f"{path}; train one with `tfp-bench train --agent {self.name} --env {ctx.env_id}`")
+        self._path = str(path)
+        self.ck = load_checkpoint(path, agent=self.name, env_id=ctx.env_id, track=ctx.obs_mode)
+        self.policy = build_policy(self.ck)
+        if self.policy.cfg.horizon != ctx.horizon:
+            raise ValueError(f"checkpoint {path} predicts chunks of H={self.policy.cfg.horizon}, "
+                             f"the executor runs H={ctx.horizon}")
+        self.noise_scale = float(ctx.options.get("noise_scale", 1.0))
+        self._tokens: dict[str, torch.Tensor] = {}
+        self.h = self.policy.initial_state(1)
+        self._first = True
+        self._gen = torch.Generator()
+
+    def reset(self, seed: int) -> None:
+        self.h = self.policy.initial_state(1)
+        self._first = True
+        self._gen = torch.Generator().manual_seed(int(np.random.SeedSequence([int(seed), SAMPLE_STREAM])
+                                                      .generate_state(1)[0]))
+
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:
+        if instruction not in self._tokens:
+            self._tokens[instruction] = torch.as_tensor(
+                tokenize(instruction, self.ck["vocab"], self.policy.cfg.max_tokens))[None]
+        state = torch.as_tensor(flatten_state(obs, self.ck["state_keys"]))[None]
+        images = [torch.as_tensor(np.asarray(obs[k])).permute(2, 0, 1)[None].float() / 255.0
+                  for k in self.ck["camera_keys"]] or None
+        x = self.policy.encode(state, self._tokens[instruction], images)
+        is_init = torch.tensor([[self._first]])
+        self.h = self.policy.step_memory(x, self.h, torch.tensor([[float(dt)]]), is_init)
+        self._first = False
+        return self.policy.sample(x, self.h, self._gen, ref=self.policy.action_reference(state),
+                                  noise_scale=self.noise_scale)[0].numpy()
+
+    def memory_state(self) -> np.ndarray | None:
+        return self.h[0].numpy().copy() if self.h.shape[1] else None
+
+    def config(self) -> dict[str, Any]:
+        return {"policy": self.ck["policy_config"], "train": self.ck["train_config"],
+                "dataset_sha256": self.ck["dataset_sha256"]}
+
+    def checkpoint_path(self) -> str | None:
+        return self._path
+
+
+def _make(kind: str) -> type[LearnedAgent]:
+    return type(f"{kind.title().replace('-', '')}Agent", (LearnedAgent,), {"memory_kind": kind, "__doc__":
+                f"The {kind!r} memory agent (see LearnedAgent)."})
+
+
+TFPAgent = _make("tfp")
+TFPNoDtAgent = _make("tfp-no-dt")
+GRUAgent = _make("gru")
+S4DAgent = _make("s4d")
+FixedDecayAgent = _make("fixed-decay")
+ReactiveAgent = _make("reactive")

@@ -1,0 +1,170 @@
+"""The shared policy network: observation encoder, swappable memory, and a flow-matching
+action-chunk decoder whose blocks are AdaLN-modulated by c = z_tau + W_m h.
+
+Shapes: B batch, T queries, H horizon, Da action dim, Do flat observation dim,
+Dx observation summary, Dh belief, L instruction tokens.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from .configs import PolicyConfig
+from .memory import build_memory
+
+
+class ObsEncoder(nn.Module):
+    """x = MLP([phi_state(s); phi_lang(tokens)]) (B, Dx).
+
+    State: the flattened, normalised state observation (B, Do). Language: a learned
+    embedding of the instruction's tokens, mean-pooled over non-padding tokens (a
+    pretrained text encoder can replace ``embed`` behind the same interface).
+    Optional RGB: a small CNN per camera, features concatenated.
+    """
+
+    def __init__(self, cfg: PolicyConfig, obs_dim: int, vocab_size: int, n_cameras: int = 0) -> None:
+        super().__init__()
+        self.embed = nn.Embedding(vocab_size, cfg.instr_dim, padding_idx=0)
+        self.cnns = nn.ModuleList([_small_cnn(64) for _ in range(n_cameras)])
+        self.mlp = nn.Sequential(
+            nn.Linear(obs_dim + cfg.instr_dim + 64 * n_cameras, cfg.enc_hidden), nn.SiLU(),
+            nn.Linear(cfg.enc_hidden, cfg.enc_hidden), nn.SiLU(),
+            nn.Linear(cfg.enc_hidden, cfg.d_x))
+
+    def forward(self, obs: torch.Tensor, tokens: torch.Tensor, images: list[torch.Tensor] | None = None) -> torch.Tensor:
+        mask = (tokens > 0).float().unsqueeze(-1)
+        lang = (self.embed(tokens) * mask).sum(1) / mask.sum(1).clamp(min=1.0)
+        feats = [obs, lang]
+        for cnn, img in zip(self.cnns, images or []):
+            feats.append(cnn(img))
+        return self.mlp(torch.cat(feats, -1))
+
+
+def _small_cnn(out: int) -> nn.Module:
+    """(B, 3, 128, 128) uint8-scaled images -> (B, out)."""
+    return nn.Sequential(
+        nn.Conv2d(3, 16, 5, stride=2, padding=2), nn.SiLU(),
+        nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.SiLU(),
+        nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.SiLU(),
+        nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(32 * 16, out))
+
+
+def timestep_embedding(tau: torch.Tensor, dim: int) -> torch.Tensor:
+    """Sinusoidal PE of flow time tau (B,) in [0, 1] -> (B, dim)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(1000.0) * torch.arange(half, dtype=torch.float32, device=tau.device) / half)
+    ang = 100.0 * tau[:, None] * freqs[None]  # tau scaled to [0, 100] before the sinusoids
+    return torch.cat([torch.sin(ang), torch.cos(ang)], -1)
+
+
+class AdaLNBlock(nn.Module):
+    """z + gate * MLP(LN(z) * (1 + scale) + shift), with (shift, scale, gate) = W c."""
+
+    def __init__(self, width: int) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(width, elementwise_affine=False)
+        self.mlp = nn.Sequential(nn.Linear(width, 2 * width), nn.SiLU(), nn.Linear(2 * width, width))
+        self.mod = nn.Linear(width, 3 * width)
+        nn.init.zeros_(self.mod.weight)
+        nn.init.zeros_(self.mod.bias)
+
+    def forward(self, z: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        shift, scale, gate = self.mod(F.silu(c)).chunk(3, -1)
+        return z + (1 + gate) * self.mlp(self.norm(z) * (1 + scale) + shift)
+
+
+class FlowDecoder(nn.Module):
+    """Velocity v(a_tau, tau | x, h) (B, H * Da); every block AdaLN-modulated by
+    c = z_tau + m, m = W_m h + b_m (m = 0 without memory), z_tau = MLP(PE(tau)) with swish."""
+
+    def __init__(self, cfg: PolicyConfig) -> None:
+        super().__init__()
+        w = cfg.dec_width
+        self.cfg = cfg
+        self.inp = nn.Linear(cfg.horizon * cfg.action_dim + cfg.d_x, w)
+        self.time = nn.Sequential(nn.Linear(w, w), nn.SiLU(), nn.Linear(w, w))
+        self.belief = nn.Linear(cfg.d_h, w) if cfg.d_h > 0 else None
+        self.blocks = nn.ModuleList([AdaLNBlock(w) for _ in range(cfg.dec_blocks)])
+        self.out = nn.Sequential(nn.LayerNorm(w), nn.Linear(w, cfg.horizon * cfg.action_dim))
+
+    def conditioning(self, tau: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        c = self.time(timestep_embedding(tau, self.cfg.dec_width))
+        if self.belief is not None:
+            c = c + self.belief(h)
+        return c
+
+    def forward(self, a_tau: torch.Tensor, tau: torch.Tensor, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        c = self.conditioning(tau, h)
+        z = self.inp(torch.cat([a_tau, x], -1))
+        for blk in self.blocks:
+            z = blk(z, c)
+        return self.out(z)
+
+
+class MemoryPolicy(nn.Module):
+    """Encoder + memory + flow decoder, with observation/action normalisation buffers."""
+
+    def __init__(self, cfg: PolicyConfig, obs_dim: int, vocab_size: int, n_cameras: int = 0) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = ObsEncoder(cfg, obs_dim, vocab_size, n_cameras)
+        self.memory = build_memory(cfg.memory, cfg.d_x, cfg.d_h, cfg.nominal_dt)
+        self.decoder = FlowDecoder(cfg)
+        self.register_buffer("obs_mean", torch.zeros(obs_dim))
+        self.register_buffer("obs_std", torch.ones(obs_dim))
+        self.register_buffer("act_mean", torch.zeros(cfg.action_dim))
+        self.register_buffer("act_std", torch.ones(cfg.action_dim))
+
+    def initial_state(self, batch: int) -> torch.Tensor:
+        """Zero belief (B, Dh)."""
+        return torch.zeros(batch, self.cfg.d_h)
+
+    def encode(self, obs: torch.Tensor, tokens: torch.Tensor, images=None) -> torch.Tensor:
+        return self.encoder((obs - self.obs_mean) / self.obs_std, tokens, images)
+
+    def action_reference(self, obs: torch.Tensor) -> torch.Tensor:
+        """(B, 1, Da) offset the chunk is predicted relative to: the current arm joints
+        (raw, unnormalised state) when ``relative_actions``, else zero."""
+        ref = torch.zeros(obs.shape[0], 1, self.cfg.action_dim)
+        if self.cfg.relative_actions:
+            ref[:, 0, : self.cfg.arm_dims] = obs[:, : self.cfg.arm_dims]
+        return ref
+
+    def step_memory(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
+        """New belief (B, Dh); rows with ``is_init`` (B, 1) start from zero."""
+        h = torch.where(is_init, torch.zeros_like(h), h)
+        return self.memory.step(x, h, dt)
+
+    def flow_loss(self, x: torch.Tensor, h: torch.Tensor, chunk: torch.Tensor, generator: torch.Generator,
+                  weight: torch.Tensor | None = None, ref: torch.Tensor | None = None) -> torch.Tensor:
+        """Mean flow-matching loss over chunks (B, H, Da) given x (B, Dx), h (B, Dh) and the
+        action reference (B, 1, Da) from :meth:`action_reference`."""
+        if ref is not None:
+            chunk = chunk - ref
+        a1 = ((chunk - self.act_mean) / self.act_std).flatten(1)
+        a0 = torch.randn(a1.shape, generator=generator)
+        tau = torch.rand(a1.shape[0], generator=generator)
+        a_tau = (1 - tau[:, None]) * a0 + tau[:, None] * a1
+        err = ((self.decoder(a_tau, tau, x, h) - (a1 - a0)) ** 2).mean(-1)
+        if weight is None:
+            return err.mean()
+        return (err * weight).sum() / weight.sum().clamp(min=1.0)
+
+    @torch.no_grad()
+    def sample(self, x: torch.Tensor, h: torch.Tensor, generator: torch.Generator,
+               ref: torch.Tensor | None = None, noise_scale: float = 1.0) -> torch.Tensor:
+        """Chunks (B, H, Da) by Euler integration of the flow from Gaussian noise (scaled by
+        ``noise_scale``; 0 integrates from the noise mean, a deterministic chunk), plus the
+        action reference (B, 1, Da) when given."""
+        cfg = self.cfg
+        a = noise_scale * torch.randn(x.shape[0], cfg.horizon * cfg.action_dim, generator=generator)
+        n = cfg.euler_steps
+        for i in range(n):
+            tau = torch.full((x.shape[0],), i / n)
+            a = a + self.decoder(a, tau, x, h) / n
+        out = a.view(-1, cfg.horizon, cfg.action_dim) * self.act_std + self.act_mean
+        return out if ref is None else out + ref

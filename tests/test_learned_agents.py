@@ -1,0 +1,81 @@
+"""Training and running the learned agents end to end (tiny budgets), and checkpoint errors."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from tfp_bench.agents.configs import AGENT_NAMES, PolicyConfig, config_for
+from tfp_bench.checkpoint import load_checkpoint
+from tfp_bench.dataset import collect
+from tfp_bench.executor import ExecutorConfig
+from tfp_bench.harness import Session
+from tfp_bench.training import TrainConfig, train
+
+TINY = {"d_h": 32, "d_x": 32, "enc_hidden": 32, "dec_width": 32, "dec_blocks": 1}
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demos") / "swap"
+    collect("TFP/ObjectSwap-v0", 2, out)
+    return out
+
+
+def _tiny(agent):
+    return {k: (0 if (k == "d_h" and agent == "reactive") else v) for k, v in TINY.items()}
+
+
+@pytest.mark.parametrize("agent", AGENT_NAMES)
+def test_train_then_evaluate_through_the_executor(agent, demos, tmp_path):
+    ck = train(demos, agent, tmp_path / f"{agent}.pt", TrainConfig(steps=6, batch_episodes=2, unroll=4, log_every=3),
+               policy_overrides=_tiny(agent))
+    loaded = load_checkpoint(ck, agent=agent, env_id="TFP/ObjectSwap-v0", track="state")
+    assert [e["step"] for e in loaded["log"]] == [3, 6]
+    s = Session.build("TFP/ObjectSwap-v0", "state", agent, ExecutorConfig(), {"checkpoint": str(ck)})
+    rec_a, td = s.run_episode(5)
+    rec_b, td_b = s.run_episode(5)
+    assert rec_a == rec_b and torch.equal(td.get("action"), td_b.get("action"))  # seeded sampling
+    assert rec_a["steps"] == 450
+    if agent == "reactive":
+        assert "memory" not in td.keys()
+    else:
+        assert td.get("memory").shape[-1] == 32
+        assert not torch.equal(td.get("memory")[1], td.get("memory")[-1])  # the belief moves
+
+
+@pytest.mark.parametrize("mode", ["eatb", "shuffled", "full-episode"])
+def test_training_is_deterministic(mode, demos, tmp_path):
+    cfg = TrainConfig(steps=4, batch_episodes=2, unroll=3, mode=mode, seed=3)
+    a = load_checkpoint(train(demos, "tfp", tmp_path / "a.pt", cfg, policy_overrides=TINY))
+    b = load_checkpoint(train(demos, "tfp", tmp_path / "b.pt", cfg, policy_overrides=TINY))
+    for k in a["state_dict"]:
+        assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k
+    assert a["dataset_sha256"] and a["train_config"]["mode"] == mode
+
+
+def test_checkpoint_errors(demos, tmp_path):
+    ck = train(demos, "gru", tmp_path / "gru.pt", TrainConfig(steps=1, batch_episodes=1, unroll=2),
+               policy_overrides=TINY)
+    with pytest.raises(ValueError, match=r"was trained on TFP/ObjectSwap-v0, cannot run on TFP/CountingPickPlace-v0"):
+        Session.build("TFP/CountingPickPlace-v0", "state", "gru", ExecutorConfig(), {"checkpoint": str(ck)})
+    with pytest.raises(ValueError, match=r"trained on the 'state' track, cannot run on 'rgb'"):
+        load_checkpoint(ck, track="rgb")
+    with pytest.raises(ValueError, match=r"holds agent 'gru', not 'tfp'"):
+        Session.build("TFP/ObjectSwap-v0", "state", "tfp", ExecutorConfig(), {"checkpoint": str(ck)})
+    bad = tmp_path / "broken.pt"
+    bad.write_bytes(ck.read_bytes()[:200])
+    with pytest.raises(ValueError, match=rf"corrupt checkpoint {bad}"):
+        load_checkpoint(bad)
+    with pytest.raises(ValueError, match=r"no checkpoint for agent 's4d' on TFP/ObjectSwap-v0"):
+        Session.build("TFP/ObjectSwap-v0", "state", "s4d", ExecutorConfig(),
+                      {})
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match=r"unknown agent 'lstm'; valid memory agents: tfp, tfp-no-dt"):
+        config_for("lstm")
+    with pytest.raises(ValueError, match=r"PolicyConfig.d_h must be 0 for the reactive agent"):
+        PolicyConfig(memory="reactive", d_h=256)
+    with pytest.raises(ValueError, match=r"TrainConfig.mode: unknown 'tbptt'"):
+        TrainConfig(mode="tbptt")

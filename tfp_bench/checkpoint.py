@@ -1,0 +1,54 @@
+"""Checkpoints of the learned agents: weights plus everything needed to rebuild and to
+check them (config, env, track, feature layout, vocabulary, dataset hash, training log)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+FORMAT = "tfp-bench/checkpoint"
+VERSION = 1
+REQUIRED = ("format", "version", "agent", "policy_config", "env_id", "track", "state_keys", "camera_keys",
+            "obs_dim", "vocab", "state_dict", "dataset_sha256", "train_config", "log")
+DEFAULT_DIR = Path("checkpoints")
+
+
+def default_path(agent: str, env_id: str, track: str) -> Path:
+    return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}.pt"
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"format": FORMAT, "version": VERSION, **payload}, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_checkpoint(path: str | Path, *, agent: str | None = None, env_id: str | None = None,
+                    track: str | None = None) -> dict[str, Any]:
+    """Load and check a checkpoint; ValueError says which file and why it is unusable."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"checkpoint {path} does not exist")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated, not a torch file, tampered
+        raise ValueError(f"corrupt checkpoint {path}: cannot be read ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(ck, dict) or ck.get("format") != FORMAT:
+        raise ValueError(f"corrupt checkpoint {path}: not a tfp-bench checkpoint")
+    missing = [k for k in REQUIRED if k not in ck]
+    if missing:
+        raise ValueError(f"corrupt checkpoint {path}: missing {', '.join(missing)}")
+    if ck["version"] != VERSION:
+        raise ValueError(f"checkpoint {path} has version {ck['version']}, this tfp-bench reads {VERSION}")
+    if agent is not None and ck["agent"] != agent:
+        raise ValueError(f"checkpoint {path} holds agent {ck['agent']!r}, not {agent!r}")
+    if env_id is not None and ck["env_id"] != env_id:
+        raise ValueError(f"checkpoint {path} was trained on {ck['env_id']}, cannot run on {env_id}")
+    if track is not None and ck["track"] != track:
+        raise ValueError(f"checkpoint {path} was trained on the {ck['track']!r} track, cannot run on {track!r}")
+    return ck

@@ -1,0 +1,215 @@
+"""Imitation training of the memory agents on collected demonstrations.
+
+Modes (``TrainConfig.mode``):
+  - ``eatb`` (Episode-Aware Temporal Batching, the paper's): B active episodes, each
+    unrolled K consecutive chunks from its stored, detached hidden state (zero at the
+    episode start, reset only at episode boundaries); the loss is the mean flow-matching
+    loss over the B*K chunks; the final state is written back detached; finished
+    episodes are replaced by new ones.
+  - ``shuffled``: B*K independent chunks, each from a zero state (no memory continuity).
+  - ``full-episode``: whole episodes from a zero state with backpropagation through all
+    their queries (about B*K chunks per step).
+Seeded and deterministic on CPU (one ``torch.Generator`` drives sampling and noise).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tfp_bench.agents.configs import PolicyConfig, config_for
+from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, tokenize
+from tfp_bench.agents.model import MemoryPolicy
+from tfp_bench.checkpoint import save_checkpoint
+from tfp_bench.dataset import load_dataset
+
+MODES: tuple[str, ...] = ("eatb", "shuffled", "full-episode")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training settings.
+
+    Attributes:
+        steps: optimiser steps.
+        batch_episodes: B, active episodes per step.
+        unroll: K, consecutive chunks per episode per step.
+        lr: AdamW learning rate (cosine-decayed to 10%).
+        weight_decay: AdamW weight decay.
+        grad_clip: gradient-norm clip.
+        mode: one of ``MODES``.
+        seed: seeds parameters, episode sampling and flow noise.
+        log_every: steps between log entries.
+    """
+
+    steps: int = 3000
+    batch_episodes: int = 32
+    unroll: int = 8
+    lr: float = 5e-4
+    weight_decay: float = 1e-4
+    grad_clip: float = 1.0
+    mode: str = "eatb"
+    seed: int = 0
+    log_every: int = 100
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"TrainConfig.mode: unknown {self.mode!r}; valid: {', '.join(MODES)}")
+        for name in ("steps", "batch_episodes", "unroll", "log_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.lr <= 0:
+            raise ValueError(f"TrainConfig.lr must be > 0, got {self.lr}")
+
+
+class Demos:
+    """A dataset as flat training tensors plus episode boundaries."""
+
+    def __init__(self, path: str | Path, max_tokens: int) -> None:
+        data, meta = load_dataset(path)
+        self.meta = meta
+        keys = set(data.keys())
+        self.state_keys = [k for k in STATE_KEYS if k in keys]
+        self.camera_keys = [k for k in CAMERA_KEYS if k in keys]
+        n = data.batch_size[0]
+        self.obs = torch.cat([data.get(k).reshape(n, -1).float() for k in self.state_keys], -1)
+        self.images = [data.get(k) for k in self.camera_keys]
+        self.vocab = build_vocab(meta["instructions"])
+        toks = np.stack([tokenize(t, self.vocab, max_tokens) for t in meta["instructions"]])
+        self.tokens = torch.as_tensor(toks)[data.get("instruction_id")]
+        self.chunk = data.get("chunk").float()
+        self.dt = data.get("dt").float().reshape(n, 1)
+        self.is_init = data.get("is_init").reshape(n, 1)
+        ep = data.get("episode").numpy()
+        self.starts = torch.as_tensor(np.flatnonzero(np.r_[True, ep[1:] != ep[:-1]]))
+        self.lengths = torch.as_tensor(np.diff(np.r_[self.starts.numpy(), n]))
+        self.n_episodes = len(self.starts)
+
+    def images_at(self, idx: torch.Tensor) -> list[torch.Tensor]:
+        return [img[idx].permute(0, 3, 1, 2).float() / 255.0 for img in self.images]
+
+
+def _normalise(policy: MemoryPolicy, demos: Demos) -> None:
+    policy.obs_mean.copy_(demos.obs.mean(0))
+    policy.obs_std.copy_(demos.obs.std(0).clamp(min=1e-3))
+    flat = (demos.chunk - policy.action_reference(demos.obs)).reshape(-1, demos.chunk.shape[-1])
+    policy.act_mean.copy_(flat.mean(0))
+    policy.act_std.copy_(flat.std(0).clamp(min=1e-3))
+
+
+class EATBSampler:
+    """The B active episodes of EATB: pointers and detached hidden states."""
+
+    def __init__(self, demos: Demos, b: int, k: int, d_h: int, gen: torch.Generator) -> None:
+        self.demos, self.b, self.k, self.gen = demos, b, k, gen
+        self.ep = torch.randint(demos.n_episodes, (b,), generator=gen)
+        self.ptr = torch.zeros(b, dtype=torch.long)
+        self.h = torch.zeros(b, d_h)
+
+    def batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Row indices (B, K) and validity mask (B, K)."""
+        offs = self.ptr[:, None] + torch.arange(self.k)[None]
+        valid = offs < self.demos.lengths[self.ep][:, None]
+        idx = self.demos.starts[self.ep][:, None] + offs
+        idx = torch.where(valid, idx, self.demos.starts[self.ep][:, None])
+        return idx, valid
+
+    def advance(self, h_final: torch.Tensor) -> None:
+        self.h = h_final.detach()
+        self.ptr += self.k
+        done = self.ptr >= self.demos.lengths[self.ep]
+        if done.any():
+            self.ep[done] = torch.randint(self.demos.n_episodes, (int(done.sum()),), generator=self.gen)
+            self.ptr[done] = 0
+            self.h[done] = 0.0
+
+
+def _unroll(policy: MemoryPolicy, demos: Demos, idx: torch.Tensor, valid: torch.Tensor,
+            h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Encode rows idx (B, T) and run the memory over T; returns x, h per step, final h."""
+    b, t = idx.shape
+    flat = idx.reshape(-1)
+    imgs = demos.images_at(flat) if demos.images else None
+    x = policy.encode(demos.obs[flat], demos.tokens[flat], imgs).view(b, t, -1)
+    h, hs = h0, []
+    for j in range(t):
+        h_new = policy.step_memory(x[:, j], h, demos.dt[idx[:, j]], demos.is_init[idx[:, j]])
+        h = torch.where(valid[:, j:j + 1], h_new, h)
+        hs.append(h)
+    return x, torch.stack(hs, 1), h
+
+
+def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = TrainConfig(),
+          policy_overrides: dict[str, Any] | None = None,
+          on_log: Callable[[dict[str, Any]], None] | None = None) -> Path:
+    """Train ``agent`` on a dataset folder; write the checkpoint to ``out``; return its path."""
+    pcfg: PolicyConfig = config_for(agent, **(policy_overrides or {}))
+    demos = Demos(dataset, pcfg.max_tokens)
+    if demos.chunk.shape[1:] != (pcfg.horizon, pcfg.action_dim):
+        raise ValueError(f"dataset chunks have shape {tuple(demos.chunk.shape[1:])}, the policy expects "
+                         f"(H, Da) = ({pcfg.horizon}, {pcfg.action_dim})")
+    gen = torch.Generator().manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # parameter init (module constructors draw from the global generator)
+    policy = MemoryPolicy(pcfg, demos.obs.shape[1], len(demos.vocab), len(demos.camera_keys))
+    _normalise(policy, demos)
+    opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: 0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
+    sampler = EATBSampler(demos, cfg.batch_episodes, cfg.unroll, pcfg.d_h, gen)
+    mean_len = float(demos.lengths.float().mean())
+    full_b = max(1, int(round(cfg.batch_episodes * cfg.unroll / mean_len)))
+    log: list[dict[str, Any]] = []
+    t0, running, seen = time.perf_counter(), [], 0
+    for step in range(1, cfg.steps + 1):
+        if cfg.mode == "eatb":
+            idx, valid = sampler.batch()
+            x, hs, h_final = _unroll(policy, demos, idx, valid, sampler.h)
+        elif cfg.mode == "shuffled":
+            idx = torch.randint(demos.obs.shape[0], (cfg.batch_episodes * cfg.unroll, 1), generator=gen)
+            valid = torch.ones_like(idx, dtype=torch.bool)
+            x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(idx.shape[0], pcfg.d_h))
+        else:
+            eps = torch.randint(demos.n_episodes, (full_b,), generator=gen)
+            t = int(demos.lengths[eps].max())
+            offs = torch.arange(t)[None]
+            valid = offs < demos.lengths[eps][:, None]
+            idx = torch.where(valid, demos.starts[eps][:, None] + offs, demos.starts[eps][:, None])
+            x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(full_b, pcfg.d_h))
+        flat = idx.reshape(-1)
+        loss = policy.flow_loss(x.reshape(flat.shape[0], -1), hs.reshape(flat.shape[0], -1), demos.chunk[flat],
+                                gen, weight=valid.reshape(-1).float(), ref=policy.action_reference(demos.obs[flat]))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
+        opt.step()
+        sched.step()
+        if cfg.mode == "eatb":
+            sampler.advance(h_final)
+        running.append(loss.item())
+        seen += int(valid.sum())
+        if step % cfg.log_every == 0 or step == cfg.steps:
+            entry = {"step": step, "loss": float(np.mean(running)), "seconds": round(time.perf_counter() - t0, 1),
+                     "chunks_per_s": round(seen / max(time.perf_counter() - t0, 1e-9), 1)}
+            running = []
+            log.append(entry)
+            if on_log is not None:
+                on_log(entry)
+    return save_checkpoint(out, {
+        "agent": agent, "policy_config": pcfg.to_dict(), "env_id": demos.meta["env_id"],
+        "track": demos.meta["track"], "state_keys": demos.state_keys, "camera_keys": demos.camera_keys,
+        "obs_dim": int(demos.obs.shape[1]), "vocab": demos.vocab, "state_dict": policy.state_dict(),
+        "dataset_sha256": demos.meta["sha256"], "train_config": asdict(cfg), "log": log})
+
+
+def build_policy(ck: dict[str, Any]) -> MemoryPolicy:
+    """The policy of a loaded checkpoint, in eval mode."""
+    pcfg = PolicyConfig(**ck["policy_config"])
+    policy = MemoryPolicy(pcfg, ck["obs_dim"], len(ck["vocab"]), len(ck["camera_keys"]))
+    policy.load_state_dict(ck["state_dict"])
+    return policy.eval()
