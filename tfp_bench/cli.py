@@ -59,13 +59,14 @@ def _results_table(doc: dict) -> Table:
     return table
 
 
-def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out):
+def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out, checkpoint=""):
     from tfp_bench.evaluation import EvalConfig, evaluate, load_records
 
     cfg_exec = _executor(schedule, horizon, e_min)
     try:
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
-                         executor=cfg_exec, workers=workers)
+                         executor=cfg_exec, workers=workers,
+                         agent_options={"checkpoint": checkpoint} if checkpoint else {})
         out = Path(out) if out else RUNS_DIR / f"{agent.replace(':', '_')}__{env_id.replace('/', '_')}__{track}__{schedule}"
         already = len(load_records(out))
         with _progress() as prog:
@@ -97,9 +98,10 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
           schedule: str = SchedOpt, horizon: int = typer.Option(10, min=1, help="chunk horizon H"),
           e_min: int = typer.Option(3, min=1, help="fewest executed actions per query"),
           workers: int = typer.Option(1, min=1, help="worker processes"),
+          checkpoint: str = typer.Option("", help="weights of a learned agent (default checkpoints/...)"),
           out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>)")) -> None:
     """Evaluate an agent on the protocol's test seeds; resumable; writes results.json."""
-    _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out)
+    _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out, checkpoint)
 
 
 def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
@@ -137,14 +139,16 @@ def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: in
     return path
 
 
-BUDGETS = {"quick": {"demos": 100, "steps": 3000}, "full": {"demos": 300, "steps": 12000}}
+# quick: the default `run` (about 10 minutes of training on two cores; learns little);
+# full: the ablation protocol of leaderboards/README.md.
+BUDGETS = {"quick": {"demos": 100, "steps": 6000}, "full": {"demos": 100, "steps": 20000}}
 LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
 
 
 @app.command("train")
 def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LEARNED)}"),
            env_id: str = EnvOpt, track: str = TrackOpt,
-           budget: str = typer.Option("quick", help="quick (100 demos, 3000 steps) | full (300 demos, 12000 steps)"),
+           budget: str = typer.Option("quick", help="quick (100 demos, 6000 steps) | full (100 demos, 20000 steps)"),
            steps: int = typer.Option(0, min=0, help="override the budget's optimiser steps"),
            mode: str = typer.Option("eatb", help="eatb | shuffled | full-episode"),
            seed: int = typer.Option(0, help="training seed"),

@@ -21,7 +21,7 @@ from typing import Any
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.io import write_json_atomic
 from tfp_bench.protocol import test_seeds
-from tfp_bench.results import EPISODE_FIELDS, build_results
+from tfp_bench.results import EPISODE_FIELDS, build_results, code_version
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,7 @@ def evaluate(cfg: EvalConfig, out: str | Path,
     from tfp_bench.harness import Session  # builds the agent early: bad names fail fast
 
     out = Path(out)
+    code = code_version()  # the code the episodes run with, read before they run
     seeds = test_seeds(cfg.episodes)
     done = load_records(out)
     todo = [s for s in seeds if s not in done]
@@ -117,7 +118,7 @@ def evaluate(cfg: EvalConfig, out: str | Path,
         track=cfg.track, agent_name=cfg.agent, agent_config=agent.config(),
         checkpoint=agent.checkpoint_path(), privileged=agent.privileged,
         executor_params=cfg.executor.to_dict(), control_dt=probe.chunked.control_dt,
-        seeds=seeds, episodes=[done[s] for s in seeds])
+        seeds=seeds, episodes=[done[s] for s in seeds], code=code)
     probe.close()
     write_json_atomic(out / "results.json", results)
     return results

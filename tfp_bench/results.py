@@ -78,8 +78,9 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name: str,
                   agent_config: dict[str, Any], checkpoint: str | None, privileged: bool,
                   executor_params: dict[str, Any], control_dt: float, seeds: list[int],
-                  episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    """A results document; ``episodes`` must be one record per seed, in seed order."""
+                  episodes: list[dict[str, Any]], code: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A results document; ``episodes`` must be one record per seed, in seed order.
+    ``code`` is the code version the episodes ran with (default: read now)."""
     by_seed = {e["seed"]: e for e in episodes}
     if sorted(by_seed) != sorted(seeds) or len(episodes) != len(seeds):
         raise ValueError(f"episode records do not match the seeds: {len(episodes)} records for {len(seeds)} seeds")
@@ -95,7 +96,7 @@ def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name
         "seeds": list(seeds),
         "episodes": ordered,
         "summary": summarize(ordered),
-        "code": code_version(),
+        "code": code if code is not None else code_version(),
         "packages": {p: _version(p) for p in RECORDED_PACKAGES},
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpu_count": os.cpu_count()},
