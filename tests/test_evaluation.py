@@ -90,4 +90,6 @@ def test_oracle_through_the_executor_keeps_the_expert_success(env_id, tmp_path):
     assert doc["summary"]["successes"] >= 98
     assert doc["agent"]["privileged"]
     cvs = [e["dt_cv"] for e in doc["episodes"]]
-    assert min(cvs) > 0, "the adaptive schedule should make query intervals irregular"
+    # the adaptive rule cuts chunks at grasps and releases, so intervals are irregular in
+    # nearly every episode (a transition that falls on a chunk's last step cuts nothing)
+    assert sum(cv > 0 for cv in cvs) >= 90 and sum(cvs) / len(cvs) > 0.05, cvs
