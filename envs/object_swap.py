@@ -125,11 +125,7 @@ class ObjectSwapEnv(A1TaskEnv):
     def _next_target(self, block: str) -> str:
         """The pad the canonical swap sends ``block`` to next, given the stage."""
         other = BLOCKS[1 - BLOCKS.index(block)]
-        if self.stage == 0:
-            return "pad_buffer"
-        if self.stage == 1:
-            return self.start_pads[other]
-        return self.start_pads[other]
+        return "pad_buffer" if self.stage == 0 else self.start_pads[other]
 
     def _after_step(self) -> None:
         self._events = []
