@@ -280,8 +280,8 @@ def doctor() -> None:
     ok &= good
     good, msg = _probe("import sapien; print(sapien.render.RenderSystem().device)")
     table.add_row("Vulkan device (SAPIEN)", f"ok: {escape(msg)}" if good else f"none: {escape(msg)}",
-                  "" if good else escape("ManiSkill tasks need it: install Mesa >= 25 lavapipe from bookworm-backports "
-                                         "(scripts/setup.sh does it as root with TFP_EXTRAS=dev,maniskill)"))
+                  "" if good else escape("ManiSkill tasks need it: on Debian 12 add bookworm-backports and "
+                                         "apt-get install -t bookworm-backports mesa-vulkan-drivers (Mesa >= 25 lavapipe)"))
     for pkg in ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy", "mani-skill", "sapien"):
         try:
             table.add_row(pkg, md.version(pkg), "")
