@@ -145,6 +145,18 @@ BUDGETS = {"quick": {"demos": 100, "steps": 6000}, "full": {"demos": 100, "steps
 LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
 
 
+def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Path, steps: int = 0,
+                       mode: str = "eatb", seed: int = 0) -> Path:
+    """Collect the budget's demos if they are missing, then train ``agent`` into ``out``."""
+    if budget not in BUDGETS:
+        _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
+    b = BUDGETS[budget]
+    data = _dataset_dir(env_id, track, "adaptive", b["demos"])
+    if not (data / "meta.json").exists():
+        _collect(env_id, b["demos"], track, "adaptive", data)
+    return _train(agent, data, out, steps or b["steps"], mode, seed)
+
+
 @app.command("train")
 def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LEARNED)}"),
            env_id: str = EnvOpt, track: str = TrackOpt,
@@ -158,13 +170,8 @@ def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LE
 
     if agent not in LEARNED:
         _fail(f"unknown agent {agent!r} for training; valid: {', '.join(LEARNED)}")
-    if budget not in BUDGETS:
-        _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
-    b = BUDGETS[budget]
-    data = _dataset_dir(env_id, track, "adaptive", b["demos"])
-    if not (data / "meta.json").exists():
-        _collect(env_id, b["demos"], track, "adaptive", data)
-    _train(agent, data, Path(out) if out else default_path(agent, env_id, track), steps or b["steps"], mode, seed)
+    _train_with_budget(agent, env_id, track, budget, Path(out) if out else default_path(agent, env_id, track),
+                       steps, mode, seed)
 
 
 @app.command("run")
@@ -179,13 +186,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
     from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
 
     if agent in LEARNED and not default_path(agent, env_id, track).exists():
-        if budget not in BUDGETS:
-            _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
-        b = BUDGETS[budget]
-        data = _dataset_dir(env_id, track, "adaptive", b["demos"])
-        if not (data / "meta.json").exists():
-            _collect(env_id, b["demos"], track, "adaptive", data)
-        _train(agent, data, default_path(agent, env_id, track), b["steps"], "eatb", 0)
+        _train_with_budget(agent, env_id, track, budget, default_path(agent, env_id, track))
     doc, out = _evaluate(env_id, agent, track, episodes, schedule, 10, 3, workers, "")
     root = Path(leaderboard_dir) if leaderboard_dir else DEFAULT_DIR
     try:
