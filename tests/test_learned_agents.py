@@ -54,7 +54,8 @@ def test_training_is_deterministic(mode, demos, tmp_path):
     assert a["dataset_sha256"] and a["train_config"]["mode"] == mode
 
 
-def test_checkpoint_errors(demos, tmp_path):
+def test_checkpoint_errors(demos, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # default checkpoint paths are relative: keep the user's out of it
     ck = train(demos, "gru", tmp_path / "gru.pt", TrainConfig(steps=1, batch_episodes=1, unroll=2),
                policy_overrides=TINY)
     with pytest.raises(ValueError, match=r"was trained on TFP/ObjectSwap-v0, cannot run on TFP/CountingPickPlace-v0"):
