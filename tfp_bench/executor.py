@@ -107,10 +107,8 @@ def risk_profile(chunk: np.ndarray, prev_action: np.ndarray | None,
     jerk = np.zeros(h)
     if len(seq) >= 4:
         d3 = np.abs(np.diff(seq, n=3, axis=0)).max(axis=1)  # d3[i] ends at seq index i + 3
-        for j in range(h):
-            i = j + offset - 3
-            if i >= 0:
-                jerk[j] = d3[i]
+        first = max(0, 3 - offset)  # chunk steps with three predecessors in seq
+        jerk[first:] = d3[first + offset - 3:]
     above = prev_grip >= cfg.gripper_threshold
     boundary = (above[1:] != above[:-1]).astype(np.float64)
     cont = np.zeros(h)
