@@ -8,8 +8,10 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-STATE_KEYS: tuple[str, ...] = ("proprio", "objects", "fixtures")
-CAMERA_KEYS: tuple[str, ...] = ("front_rgb", "wrist_rgb")
+# every env's low-dimensional and camera keys, in a fixed order; a track uses those it has
+STATE_KEYS: tuple[str, ...] = ("proprio", "objects", "fixtures",                 # A1 tasks
+                               "tcp_pose", "mugs", "ball", "ball_visible")       # ShellGameTouch
+CAMERA_KEYS: tuple[str, ...] = ("front_rgb", "wrist_rgb", "base_rgb", "hand_rgb")
 PAD, UNK = "<pad>", "<unk>"
 
 

@@ -11,12 +11,18 @@ from . import rendering  # noqa: F401  (chooses the headless GL backend before m
 import gymnasium as gym
 import numpy as np
 
-ENV_IDS: tuple[str, ...] = ("TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0")
-MAX_EPISODE_STEPS: dict[str, int] = {"TFP/ObjectSwap-v0": 450, "TFP/CountingPickPlace-v0": 450}
+ENV_IDS: tuple[str, ...] = ("TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0", "TFP/ShellGameTouch-v0")
+MAX_EPISODE_STEPS: dict[str, int] = {"TFP/ObjectSwap-v0": 450, "TFP/CountingPickPlace-v0": 450,
+                                     "TFP/ShellGameTouch-v0": 90}
 _ENTRY_POINTS = {
     "TFP/ObjectSwap-v0": "tfp_bench.envs.object_swap:ObjectSwapEnv",
     "TFP/CountingPickPlace-v0": "tfp_bench.envs.counting_pick_place:CountingPickPlaceEnv",
+    "TFP/ShellGameTouch-v0": "tfp_bench.envs.shell_game.env:ShellGameTouchEnv",  # needs the [maniskill] extra
 }
+# What an action means: ``joint_position`` (absolute joint targets + gripper; learned
+# agents predict them relative to the current joints) or ``delta`` (already relative).
+ACTION_KIND: dict[str, str] = {"TFP/ObjectSwap-v0": "joint_position", "TFP/CountingPickPlace-v0": "joint_position",
+                               "TFP/ShellGameTouch-v0": "delta"}
 
 for _env_id in ENV_IDS:
     if _env_id not in gym.registry:
@@ -45,5 +51,8 @@ def make_expert(env_id: str, rng: np.random.Generator):
     if env_id == "TFP/ObjectSwap-v0":
         from .object_swap_expert import ObjectSwapExpert
         return ObjectSwapExpert(rng)
+    if env_id == "TFP/ShellGameTouch-v0":
+        from .shell_game.expert import ShellGameExpert
+        return ShellGameExpert(rng)
     from .counting_pick_place_expert import CountingPickPlaceExpert
     return CountingPickPlaceExpert(rng)

@@ -55,8 +55,10 @@ class ExecutorConfig:
         risk_threshold: R above this is high risk.
         sustain: consecutive high-risk steps that make a sustained region.
         gripper_threshold: gripper command level whose crossing is a transition.
-        gripper_index: index of the gripper command in an action.
-        arm_dims: number of leading action dims (arm joints) used for jerk/continuity.
+        gripper_index: index of the gripper command in an action (-1: the last entry,
+            which is where every tfp-bench env puts it).
+        arm_dims: number of leading action dims (arm commands) used for jerk/continuity;
+            ``None``: every dim before the gripper (6 on the A1 tasks, 3 on ShellGameTouch).
         jitter: largest offset of the ``jitter`` schedule.
     """
 
@@ -69,8 +71,8 @@ class ExecutorConfig:
     risk_threshold: float = 0.05
     sustain: int = 2
     gripper_threshold: float = 0.5
-    gripper_index: int = 6
-    arm_dims: int = 6
+    gripper_index: int = -1
+    arm_dims: int | None = None
     jitter: int = 3
 
     def __post_init__(self) -> None:
@@ -96,10 +98,11 @@ def risk_profile(chunk: np.ndarray, prev_action: np.ndarray | None,
                  cfg: ExecutorConfig) -> tuple[np.ndarray, np.ndarray]:
     """Per-step risk R (H,) and gripper-transition indicator B (H,) of a chunk (H, Da)."""
     h = len(chunk)
-    arm = chunk[:, : cfg.arm_dims].astype(np.float64)
+    n_arm = chunk.shape[1] - 1 if cfg.arm_dims is None else cfg.arm_dims
+    arm = chunk[:, :n_arm].astype(np.float64)
     grip = chunk[:, cfg.gripper_index].astype(np.float64)
     if prev_action is not None:
-        seq = np.concatenate([prev_action[None, : cfg.arm_dims], arm])
+        seq = np.concatenate([prev_action[None, :n_arm], arm])
         prev_grip = np.concatenate([[prev_action[cfg.gripper_index]], grip])
     else:
         seq, prev_grip = arm, np.concatenate([[grip[0]], grip])
@@ -113,7 +116,7 @@ def risk_profile(chunk: np.ndarray, prev_action: np.ndarray | None,
     boundary = (above[1:] != above[:-1]).astype(np.float64)
     cont = np.zeros(h)
     if prev_action is not None:
-        cont[0] = np.abs(arm[0] - prev_action[: cfg.arm_dims]).max()
+        cont[0] = np.abs(arm[0] - prev_action[:n_arm]).max()
     risk = cfg.jerk_weight * jerk + cfg.boundary_weight * boundary + cfg.continuity_weight * cont
     return risk, boundary
 

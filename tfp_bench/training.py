@@ -28,6 +28,7 @@ from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, toke
 from tfp_bench.agents.model import MemoryPolicy
 from tfp_bench.checkpoint import save_checkpoint
 from tfp_bench.dataset import load_dataset
+from tfp_bench.envs import ACTION_KIND
 
 MODES: tuple[str, ...] = ("eatb", "shuffled", "full-episode")
 
@@ -95,6 +96,13 @@ class Demos:
         return [img[idx].permute(0, 3, 1, 2).float() / 255.0 for img in self.images]
 
 
+def env_policy_defaults(env_id: str, action_dim: int) -> dict[str, Any]:
+    """Policy settings a task implies: its action size, and relative chunks only where
+    actions are absolute joint targets (``ACTION_KIND``)."""
+    kind = ACTION_KIND.get(env_id, "joint_position")
+    return {"action_dim": int(action_dim), "relative_actions": kind == "joint_position"}
+
+
 def _normalise(policy: MemoryPolicy, demos: Demos) -> None:
     policy.obs_mean.copy_(demos.obs.mean(0))
     policy.obs_std.copy_(demos.obs.std(0).clamp(min=1e-3))
@@ -149,8 +157,9 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
           policy_overrides: dict[str, Any] | None = None,
           on_log: Callable[[dict[str, Any]], None] | None = None) -> Path:
     """Train ``agent`` on a dataset folder; write the checkpoint to ``out``; return its path."""
-    pcfg: PolicyConfig = config_for(agent, **(policy_overrides or {}))
-    demos = Demos(dataset, pcfg.max_tokens)
+    demos = Demos(dataset, (policy_overrides or {}).get("max_tokens", config_for(agent).max_tokens))
+    pcfg: PolicyConfig = config_for(agent, **{**env_policy_defaults(demos.meta["env_id"], demos.chunk.shape[-1]),
+                                             **(policy_overrides or {})})
     if demos.chunk.shape[1:] != (pcfg.horizon, pcfg.action_dim):
         raise ValueError(f"dataset chunks have shape {tuple(demos.chunk.shape[1:])}, the policy expects "
                          f"(H, Da) = ({pcfg.horizon}, {pcfg.action_dim})")

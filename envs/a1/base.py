@@ -27,13 +27,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from ..spaces import INSTRUCTION_CHARSET, INSTRUCTION_MAX_LEN, instruction_space, validate_box_action
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
 from .scene import HOME_QPOS, build_scene_xml
 
 OBS_MODES: tuple[str, ...] = ("state", "rgb", "state+rgb")
 CAMERAS: tuple[str, ...] = ("front", "wrist")
-INSTRUCTION_CHARSET: str = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-"
-INSTRUCTION_MAX_LEN: int = 96
 N_ARM: int = 6
 ACTION_DIM: int = N_ARM + 1
 PROPRIO_DIM: int = N_ARM + 1
@@ -246,8 +245,7 @@ class A1TaskEnv(gym.Env):
             h, w = self.config.image_size
             for cam in CAMERAS:
                 d[f"{cam}_rgb"] = spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8)
-        d["instruction"] = spaces.Text(max_length=INSTRUCTION_MAX_LEN, min_length=1,
-                                       charset=INSTRUCTION_CHARSET)
+        d["instruction"] = instruction_space()
         return spaces.Dict(d)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -279,21 +277,7 @@ class A1TaskEnv(gym.Env):
 
     def validate_action(self, action: Any) -> np.ndarray:
         """The action as float64 (7,), clipped to the bounds, or ValueError."""
-        try:
-            arr = np.asarray(action)
-        except Exception as exc:  # ragged lists, objects that are not array-like
-            raise ValueError(f"action must be array-like of shape (7,) in {self.action_space}, "
-                             f"got {type(action).__name__}") from exc
-        if arr.dtype.kind not in "fiu":
-            raise ValueError(f"action must be a real-valued (float or int) array of shape (7,) in "
-                             f"{self.action_space}, got dtype {arr.dtype}")
-        if arr.shape != (ACTION_DIM,):
-            raise ValueError(f"action must have shape ({ACTION_DIM},) in {self.action_space}, got shape {arr.shape}")
-        arr = arr.astype(np.float64)
-        if not np.isfinite(arr).all():
-            raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}; "
-                             f"expected finite values in {self.action_space}")
-        return np.clip(arr, self.action_space.low, self.action_space.high)
+        return validate_box_action(action, self.action_space)
 
     def step(self, action):
         act = self.validate_action(action)

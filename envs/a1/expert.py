@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..motion import min_jerk
 from .base import A1TaskEnv, N_ARM
 from .ik import ArmIK, down_rotation
 from .scene import HOME_QPOS
@@ -55,12 +56,6 @@ class ExpertConfig:
             raise ValueError(f"ExpertConfig.tcp_speed must be > 0, got {self.tcp_speed}")
         if not 0 <= self.speed_jitter < 1:
             raise ValueError(f"ExpertConfig.speed_jitter must be in [0, 1), got {self.speed_jitter}")
-
-
-def min_jerk(n: int) -> np.ndarray:
-    """(n,) minimum-jerk phase from just above 0 to exactly 1."""
-    s = np.arange(1, n + 1) / n
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
 class A1Expert:

@@ -1,0 +1,212 @@
+"""The ManiSkill3 task behind TFP/ShellGameTouch-v0 (MIKASA-Robo's protocol).
+
+**Task Description:** a red ball lies on the table under one of three identical
+upside-down mugs. For the first ``CUE_STEPS`` (5) control steps the mugs are out of the
+scene and the ball is visible; from step 5 they stand over it. The robot must touch the
+mug that hides the ball: bring its tool-centre point within ``GOAL_THRESH`` of that mug's
+origin and hold still.
+
+**Randomizations:** the cluster centre's xy ~ U([-0.1, 0.1]^2); the mug with the ball
+~ U{0, 1, 2}; the Panda's rest joints + N(0, 0.02).
+
+**Success Conditions:** at step 5 or later, ||tcp - mug_k|| <= 0.08 m for the correct
+mug k and every arm joint speed <= 0.2 rad/s. Success ends the episode; otherwise it is
+truncated at 90 steps (the Gymnasium TimeLimit of the registration).
+
+**Memory Requirement:** after step 5 nothing observable says which mug hides the ball:
+the mugs are identical kinematic bodies (the ball cannot nudge them), the ball is inside
+a closed mug, and the state observation masks the ball's position. Only the oracle index
+``info["oracle_info"]`` knows it.
+
+Protocol facts follow ``shared/reference/shellgame_touch.md``: Panda (``panda_wristcam``:
+base + hand cameras, 128 x 128, fov 90 deg), base at (-0.615, 0, 0), rest qpos
+[0, 0, 0, -2pi/3, 0, 2pi/3, pi/4, 0.04, 0.04], 20 Hz control, 100 Hz physics, mugs 0.2 m
+apart along y, hidden by lifting them ``HIDE_HEIGHT`` (1000 m) as the original does.
+Differences from the original, each deliberate: the scene is built once and every reset
+only re-poses objects (the original reconfigures on each reset); the mug is built from
+primitives (``mug.py``) instead of YCB ``025_mug``; mugs and ball are kinematic (the
+original's are dynamic), so a mug placed over the ball never tilts on it, which would
+leak the answer into the mug poses.
+
+Batched like every ManiSkill task: ``num_envs > 1`` with ``sim_backend="physx_cuda"``
+where CUDA exists (``gym.make("TFP-ShellGameTouch-v0", num_envs=..., ...)`` after
+importing this module).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.agents.robots import Panda, PandaWristCam
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.building import actors
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.scene_builder.table import TableSceneBuilder
+from mani_skill.utils.structs.pose import Pose
+
+from . import mug
+
+MANISKILL_ID = "TFP-ShellGameTouch-v0"
+MAX_EPISODE_STEPS = 90
+REST_QPOS = np.array([0.0, 0.0, 0.0, -2 * np.pi / 3, 0.0, 2 * np.pi / 3, np.pi / 4, 0.04, 0.04])
+INSTRUCTION = "touch the mug that hides the red ball"
+
+
+@register_env(MANISKILL_ID, max_episode_steps=MAX_EPISODE_STEPS)
+class ShellGameTouchTask(BaseEnv):
+    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
+    SUPPORTED_REWARD_MODES = ["normalized_dense", "dense", "sparse", "none"]
+    agent: Panda | PandaWristCam
+
+    BALL_RADIUS = 0.02
+    MUG_SPACING = 0.2
+    CENTRE_RANGE = 0.1
+    HIDE_HEIGHT = 1000.0
+    CUE_STEPS = 5
+    GOAL_THRESH = 0.08
+    STATIC_THRESH = 0.2
+    MUG_YAW = np.pi / 2   # the handle points to +y (away from the camera's line of sight)
+
+    def __init__(self, *args, robot_uids: str = "panda_wristcam", robot_init_qpos_noise: float = 0.02,
+                 **kwargs) -> None:
+        self.robot_init_qpos_noise = robot_init_qpos_noise
+        kwargs.setdefault("sim_config", dict(sim_freq=100, control_freq=20))
+        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # ------------------------------------------------------------------ scene
+    @property
+    def _default_sensor_configs(self):
+        pose = sapien_utils.look_at(eye=[0.3, 0, 0.6], target=[-0.1, 0, 0.1])
+        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at([0.6, 0.7, 0.6], [0.0, 0.0, 0.15])
+        return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
+
+    def _load_agent(self, options: dict) -> None:
+        super()._load_agent(options, sapien.Pose(p=[-0.615, 0, 0]))
+
+    def _load_scene(self, options: dict) -> None:
+        self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
+        self.table_scene.build()
+        self.mugs = []
+        for side in ("left", "centre", "right"):
+            builder = mug.mug_builder(self.scene, f"mug_{side}")
+            builder.initial_pose = sapien.Pose(p=[0, 0, self.HIDE_HEIGHT])
+            self.mugs.append(builder.build_kinematic(name=f"mug_{side}"))
+        self.ball = actors.build_sphere(self.scene, radius=self.BALL_RADIUS, color=[1, 0, 0, 1], name="red_ball",
+                                        body_type="kinematic", initial_pose=sapien.Pose(p=[0, 0, self.BALL_RADIUS]))
+
+    # ---------------------------------------------------------------- episode
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict) -> None:
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.table_scene.initialize(env_idx)
+            rng = self._batched_episode_rng[env_idx]
+            centre = torch.as_tensor(rng.uniform(-self.CENTRE_RANGE, self.CENTRE_RANGE, size=(2,)),
+                                     dtype=torch.float32).reshape(b, 2)
+            cup = torch.as_tensor(rng.randint(0, 3), dtype=torch.long).reshape(b)
+            if options.get("ball_mug") is not None:   # analysis/tests: same episode, other answer
+                cup = torch.full((b,), int(options["ball_mug"]), dtype=torch.long)
+            noise = torch.as_tensor(rng.normal(0, self.robot_init_qpos_noise, size=(7,)),
+                                    dtype=torch.float32).reshape(b, 7)
+            if not hasattr(self, "oracle_info"):
+                self.oracle_info = torch.zeros(self.num_envs, dtype=torch.long)
+                self.mug_table_xyz = torch.zeros(self.num_envs, 3, 3)
+            self.oracle_info[env_idx] = cup
+            offsets = torch.tensor([-self.MUG_SPACING, 0.0, self.MUG_SPACING])
+            xyz = torch.zeros(b, 3, 3)
+            xyz[..., 0] = centre[:, None, 0]
+            xyz[..., 1] = centre[:, None, 1] + offsets[None]
+            xyz[..., 2] = mug.HEIGHT / 2
+            self.mug_table_xyz[env_idx] = xyz
+            ball = xyz[torch.arange(b), cup].clone()
+            ball[:, 2] = self.BALL_RADIUS
+            self.ball.set_pose(Pose.create_from_pq(p=ball))
+            qpos = torch.as_tensor(REST_QPOS, dtype=torch.float32).repeat(b, 1)
+            qpos[:, :7] += noise
+            self.agent.reset(qpos)
+            self.agent.robot.set_root_pose(sapien.Pose([-0.615, 0, 0]))
+            hidden = self._hidden_after_step()
+            hidden[env_idx] = True          # a new episode starts with the cue
+            self._place_mugs(hidden)
+
+    def _hidden_after_step(self) -> torch.Tensor:
+        """(num_envs,) bool: the mugs are out once the step in progress ends (step number
+        elapsed + 1 < ``CUE_STEPS``)."""
+        steps = torch.as_tensor(self.elapsed_steps, device=self.device).reshape(-1).expand(self.num_envs)
+        return (steps + 1 < self.CUE_STEPS).clone()
+
+    def _place_mugs(self, hidden: torch.Tensor) -> None:
+        """Every env's mugs on the table, or ``HIDE_HEIGHT`` above it where ``hidden`` (num_envs,)."""
+        q = torch.tensor([np.cos(self.MUG_YAW / 2), 0.0, 0.0, np.sin(self.MUG_YAW / 2)],
+                         dtype=torch.float32, device=self.device)
+        lift = self.HIDE_HEIGHT * hidden.float()
+        for i, m in enumerate(self.mugs):
+            p = self.mug_table_xyz[:, i].clone()
+            p[:, 2] += lift
+            m.set_pose(Pose.create_from_pq(p=p, q=q.repeat(self.num_envs, 1)))
+
+    def cue_visible(self) -> torch.Tensor:
+        """(num_envs,) bool: the ball is visible (the mugs are out) at the current step."""
+        return torch.as_tensor(self.elapsed_steps, device=self.device) < self.CUE_STEPS
+
+    def _after_control_step(self) -> None:
+        # the step being finished is number elapsed + 1: the mugs come down as step 5 ends,
+        # so the observation returned by step 5 (and every later one) shows them covering
+        self._place_mugs(self._hidden_after_step())
+        if self.gpu_sim_enabled:
+            self.scene._gpu_apply_all()
+
+    # ------------------------------------------------------------- evaluation
+    def correct_mug_pose(self) -> Pose:
+        p = torch.stack([m.pose.p for m in self.mugs], 1)            # (B, 3, 3)
+        q = torch.stack([m.pose.q for m in self.mugs], 1)
+        idx = torch.arange(self.num_envs, device=self.device)
+        return Pose.create_from_pq(p=p[idx, self.oracle_info], q=q[idx, self.oracle_info])
+
+    def evaluate(self) -> dict[str, Any]:
+        tcp = self.agent.tcp.pose.p
+        mugs_p = torch.stack([m.pose.p for m in self.mugs], 1)
+        dists = torch.linalg.norm(mugs_p - tcp[:, None], dim=-1)       # (B, 3)
+        idx = torch.arange(self.num_envs, device=self.device)
+        dist = dists[idx, self.oracle_info]
+        covered = ~self.cue_visible()
+        placed = (dist <= self.GOAL_THRESH) & covered
+        static = self.agent.is_static(self.STATIC_THRESH)
+        near_wrong = ((dists <= self.GOAL_THRESH) & covered[:, None]).clone()
+        near_wrong[idx, self.oracle_info] = False
+        return dict(success=placed & static, is_obj_placed=placed, is_robot_static=static,
+                    near_wrong_mug=near_wrong.any(-1), tcp_to_goal_dist=dist, ball_hidden=covered,
+                    oracle_info=self.oracle_info.clone())
+
+    def _get_obs_extra(self, info: dict) -> dict[str, torch.Tensor]:
+        """TCP pose always; mug poses (zeros while they are out of the scene) and the ball's
+        position (zeros once it is covered) with its visibility flag. Never the oracle."""
+        visible = self.cue_visible().reshape(-1).expand(self.num_envs)
+        mugs = torch.stack([m.pose.raw_pose for m in self.mugs], 1)    # (B, 3, 7)
+        mugs = torch.where(visible[:, None, None], torch.zeros_like(mugs), mugs)
+        ball = torch.where(visible[:, None], self.ball.pose.p, torch.zeros_like(self.ball.pose.p))
+        return dict(tcp_pose=self.agent.tcp.pose.raw_pose, mug_poses=mugs.reshape(self.num_envs, 21),
+                    ball_pos=ball, ball_visible=visible.float()[:, None])
+
+    # ----------------------------------------------------------------- reward
+    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
+        """The original's: 0 during the cue; 1 - tanh(5 d) + (static terms once placed); 3 on success."""
+        reach = 1 - torch.tanh(5.0 * info["tcp_to_goal_dist"])
+        qvel = self.agent.robot.get_qvel()[..., :-2]
+        static_reward = 1 - torch.tanh(5.0 * torch.linalg.norm(qvel, dim=1))
+        placed = info["is_obj_placed"].float()
+        reward = reach + static_reward * placed + info["is_robot_static"].float() * placed
+        reward = reward * info["ball_hidden"].float()
+        return torch.where(info["success"], torch.full_like(reward, 3.0), reward)
+
+    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
+        return self.compute_dense_reward(obs=obs, action=action, info=info) / 3.0
+

@@ -1,0 +1,214 @@
+"""TFP/ShellGameTouch-v0 on the real ManiSkill3 simulator (CPU PhysX, SAPIEN on Vulkan).
+
+Skipped with a reason where mani-skill or a Vulkan device is missing, unless
+TFP_REQUIRE_MANISKILL=1 (set by .ci/run), which turns the skip into a failure.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tfp_bench  # noqa: F401
+from tfp_bench.envs import expert_rng, make_expert
+
+ENV_ID = "TFP/ShellGameTouch-v0"
+
+
+def _maniskill_ready() -> tuple[bool, str]:
+    try:
+        import mani_skill  # noqa: F401
+    except ImportError:
+        return False, "mani-skill not installed (pip install -e '.[maniskill]')"
+    from tfp_bench.envs.shell_game.vulkan import vulkan_device
+    found, why = vulkan_device()
+    return found, why
+
+
+_READY, _WHY = _maniskill_ready()
+if not _READY:
+    if os.environ.get("TFP_REQUIRE_MANISKILL") == "1":
+        raise RuntimeError(f"TFP_REQUIRE_MANISKILL=1 but ManiSkill cannot run here: {_WHY}")
+    pytest.skip(f"ManiSkill unavailable: {_WHY}", allow_module_level=True)
+
+ZERO = np.array([0.0, 0.0, 0.0, 1.0], dtype=np.float32)
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make(ENV_ID, obs_mode="state")
+    yield e
+    e.close()
+
+
+@pytest.fixture(scope="module")
+def rgb_env():
+    e = gym.make(ENV_ID, obs_mode="state+rgb")
+    yield e
+    e.close()
+
+
+def _rollout(env, seed, n, options=None, actions=None):
+    obs, info = env.reset(seed=seed, options=options)
+    out = [(obs, info)]
+    for t in range(n):
+        obs, r, term, trunc, info = env.step(ZERO if actions is None else actions[t])
+        out.append((obs, info))
+        if term or trunc:
+            break
+    return out
+
+
+def test_check_env_state(env):
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.slow
+def test_check_env_rgb(rgb_env):
+    check_env(rgb_env.unwrapped, skip_render_check=True)
+    obs, _ = rgb_env.reset(seed=0)
+    assert obs["base_rgb"].shape == (128, 128, 3) and obs["hand_rgb"].shape == (128, 128, 3)
+    assert obs["base_rgb"].dtype == np.uint8
+
+
+def test_same_seed_same_episode(env):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.3, 0.3, size=(20, 4)).astype(np.float32)
+    a = _rollout(env, 11, 20, actions=actions)
+    b = _rollout(env, 11, 20, actions=actions)
+    for (oa, ia), (ob, ib) in zip(a, b):
+        for k in oa:
+            if k != "instruction":
+                np.testing.assert_array_equal(oa[k], ob[k])
+        assert ia == ib
+    c = _rollout(env, 12, 3, actions=actions)
+    assert not np.array_equal(a[0][0]["ball"], c[0][0]["ball"])
+
+
+def test_cue_timing_and_masking(env):
+    steps = _rollout(env, 3, 8)
+    for t, (obs, info) in enumerate(steps):
+        visible = t < 5
+        assert obs["ball_visible"][0] == float(visible)
+        assert info["ball_hidden"] == (not visible)
+        if visible:
+            assert obs["ball"][2] == pytest.approx(0.02, abs=1e-5)
+            assert not obs["mugs"].any()                      # mugs out of the scene
+        else:
+            assert not obs["ball"].any()
+            np.testing.assert_allclose(obs["mugs"][:, 2], 0.04, atol=1e-6)
+            np.testing.assert_allclose(np.diff(obs["mugs"][:, 1]), 0.2, atol=1e-6)
+    ball = steps[0][0]["ball"]
+    mug = steps[6][0]["mugs"][steps[0][1]["oracle_info"]]
+    np.testing.assert_allclose(ball[:2], mug[:2], atol=1e-6)   # the ball is under the oracle's mug
+
+
+def test_state_carries_no_answer_after_the_cue(env):
+    runs = [_rollout(env, 5, 12, options={"ball_mug": k}) for k in range(3)]
+    assert [r[0][1]["oracle_info"] for r in runs] == [0, 1, 2]
+    assert not np.array_equal(runs[0][0][0]["ball"], runs[1][0][0]["ball"])   # the cue differs...
+    for t in range(5, 13):
+        for k in (1, 2):
+            for key in ("proprio", "tcp_pose", "mugs", "ball", "ball_visible"):
+                np.testing.assert_allclose(runs[0][t][0][key], runs[k][t][0][key], atol=1e-9, err_msg=key)
+
+
+def test_truncation_at_90_steps_without_touch(env):
+    steps = _rollout(env, 1, 200)
+    assert len(steps) == 91
+    assert not steps[-1][1]["success"] and steps[-1][1]["failure_tag"] == "Exec"
+
+
+def _drive(env, seed, mug: int | None):
+    """The expert's episode; ``mug`` overrides which mug it touches (a wrong one)."""
+    obs, info = env.reset(seed=seed)
+    expert = make_expert(ENV_ID, expert_rng(seed))
+    if mug is not None:
+        true = env.unwrapped.task.oracle_info.clone()
+        env.unwrapped.task.oracle_info[:] = mug
+        expert.reset(env)
+        env.unwrapped.task.oracle_info[:] = true
+    else:
+        expert.reset(env)
+    hist = [(obs, info)]
+    for _ in range(90):
+        obs, r, term, trunc, info = env.step(expert.act(env))
+        hist.append((obs, info))
+        if term or trunc:
+            break
+    return hist
+
+
+def test_success_needs_radius_static_and_the_right_mug(env):
+    hist = _drive(env, 2, None)
+    assert hist[-1][1]["success"] and len(hist) < 91
+    for obs, info in hist:
+        mug = obs["mugs"][info["oracle_info"], :3]
+        dist = np.linalg.norm(obs["tcp_pose"][:3] - mug)
+        static = np.abs(obs["proprio"][9:16]).max() <= 0.2
+        expected = bool(info["ball_hidden"] and dist <= 0.08 and static)
+        assert info["success"] == expected, (dist, static)
+    # a moving arm inside the radius is not a success: the step before success was inside
+    inside_moving = [i for o, i in hist if i["touched"] and not i["robot_static"]]
+    assert inside_moving, "the expert's approach should cross the radius while still moving"
+    assert not any(i["success"] for i in inside_moving)
+    wrong_answer = (hist[0][1]["oracle_info"] + 1) % 3
+    wrong = _drive(env, 2, wrong_answer)
+    assert len(wrong) == 91 and not wrong[-1][1]["success"]
+    assert wrong[-1][1]["failure_tag"] == "Target" and wrong[-1][1]["near_wrong_mug"]
+
+
+@pytest.mark.slow
+def test_rgb_shows_the_ball_only_during_the_cue(rgb_env):
+    runs = [_rollout(rgb_env, 4, 6, options={"ball_mug": k}) for k in range(3)]
+
+    def red(img):   # pixels of the red ball (the wooden table has R - max(G, B) <= ~112)
+        img = img.astype(int)
+        return int((img[..., 0] - np.maximum(img[..., 1], img[..., 2]) > 130).sum())
+
+    for k in range(3):
+        for t in range(5):
+            assert red(runs[k][t][0]["base_rgb"]) >= 5 and red(runs[k][t][0]["hand_rgb"]) >= 20, (k, t)
+        for t in (5, 6):
+            assert red(runs[k][t][0]["base_rgb"]) == 0 and red(runs[k][t][0]["hand_rgb"]) == 0, (k, t)
+    for cam in ("base_rgb", "hand_rgb"):
+        assert not np.array_equal(runs[0][0][0][cam], runs[2][0][0][cam])   # the cue differs
+        for t in (5, 6):   # after the cue the frames are identical whatever the answer
+            np.testing.assert_array_equal(runs[0][t][0][cam], runs[1][t][0][cam])
+            np.testing.assert_array_equal(runs[0][t][0][cam], runs[2][t][0][cam])
+
+
+def test_bad_input(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(4,\)"):
+        env.step(np.zeros(7))
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([np.nan, 0, 0, 1]))
+    with pytest.raises(ValueError, match="ball_mug"):
+        env.reset(seed=0, options={"ball_mug": 3})
+    with pytest.raises(ValueError, match="valid options"):
+        env.reset(seed=0, options={"cup": 1})
+    with pytest.raises(ValueError, match="valid obs modes"):
+        gym.make(ENV_ID, obs_mode="depth")
+
+
+def test_no_vulkan_is_a_clear_error():
+    code = ("import gymnasium as gym, tfp_bench\n"
+            "try:\n    gym.make('TFP/ShellGameTouch-v0')\n"
+            "except RuntimeError as e:\n    print('ERR', e)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "VK_ICD_FILENAMES": "/nonexistent_icd.json"})
+    assert "ERR TFP/ShellGameTouch-v0 cannot start: no usable Vulkan device" in proc.stdout, proc.stderr[-2000:]
+    assert "mesa-vulkan-drivers" in proc.stdout
+
+
+@pytest.mark.slow
+def test_expert_succeeds_on_100_seeds(env):
+    wins = sum(_drive(env, seed, None)[-1][1]["success"] for seed in range(100))
+    assert wins >= 98
