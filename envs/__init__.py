@@ -11,7 +11,9 @@ from . import rendering  # noqa: F401  (chooses the headless GL backend before m
 import gymnasium as gym
 import numpy as np
 
-ENV_IDS: tuple[str, ...] = ("TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0", "TFP/ShellGameTouch-v0")
+A1_ENV_IDS: tuple[str, ...] = ("TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0")   # MuJoCo, A1 arm
+MANISKILL_ENV_IDS: tuple[str, ...] = ("TFP/ShellGameTouch-v0",)                     # ManiSkill3, Panda
+ENV_IDS: tuple[str, ...] = A1_ENV_IDS + MANISKILL_ENV_IDS
 MAX_EPISODE_STEPS: dict[str, int] = {"TFP/ObjectSwap-v0": 450, "TFP/CountingPickPlace-v0": 450,
                                      "TFP/ShellGameTouch-v0": 90}
 _ENTRY_POINTS = {

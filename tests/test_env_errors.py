@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401
-from tfp_bench.envs import ENV_IDS, check_env_id, make_expert
+from tfp_bench.envs import A1_ENV_IDS, check_env_id, make_expert
 from tfp_bench.envs.a1.base import A1EnvConfig
 
 
@@ -53,7 +53,7 @@ def test_unknown_obs_mode():
         gym.make("TFP/ObjectSwap-v0", obs_mode="depth")
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_unknown_reset_option(env_id):
     env = gym.make(env_id)
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['colour'\].*valid options:"):

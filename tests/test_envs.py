@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import tfp_bench
-from tfp_bench.envs import ENV_IDS
+from tfp_bench.envs import A1_ENV_IDS, ENV_IDS
 from tfp_bench.envs.a1.base import OBS_MODES
 
 STATE_KEYS = {"proprio", "objects", "fixtures", "instruction"}
@@ -21,7 +21,7 @@ def test_register_envs_accepts_the_package():
 
 
 @pytest.mark.parametrize("obs_mode", OBS_MODES)
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_check_env(env_id, obs_mode):
     env = gym.make(env_id, obs_mode=obs_mode, image_size=(64, 64))
     check_env(env.unwrapped, skip_render_check=True)
@@ -29,7 +29,7 @@ def test_check_env(env_id, obs_mode):
 
 
 @pytest.mark.parametrize("obs_mode", OBS_MODES)
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_observation_keys_and_shapes(env_id, obs_mode):
     env = gym.make(env_id, obs_mode=obs_mode, image_size=(48, 64))
     obs, info = env.reset(seed=3)
@@ -46,7 +46,7 @@ def test_observation_keys_and_shapes(env_id, obs_mode):
 
 
 @pytest.mark.parametrize("obs_mode", ["state", "rgb"])
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_same_seed_gives_bit_identical_episodes(env_id, obs_mode):
     def episode():
         env = gym.make(env_id, obs_mode=obs_mode, image_size=(32, 32))
@@ -68,7 +68,7 @@ def test_same_seed_gives_bit_identical_episodes(env_id, obs_mode):
                 np.testing.assert_array_equal(oa[k], ob[k])
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_different_seeds_give_different_layouts(env_id):
     env = gym.make(env_id)
     a, _ = env.reset(seed=1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tfp_bench.envs import ENV_IDS
+from tfp_bench.envs import A1_ENV_IDS
 from tfp_bench.envs.a1.expert import min_jerk
 from tfp_bench.envs.object_swap import PAD_NAMES
 
@@ -18,7 +18,7 @@ def test_min_jerk_profile():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_expert_success_on_100_fixed_seeds(env_id, expert_runs):
     runs = expert_runs(env_id)
     wins = sum(info["success"] for _, _, info in runs)
@@ -44,7 +44,7 @@ def test_expert_chunks_are_smooth_and_peek_does_not_consume():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_expert_timing_varies_and_finishes_with_idle_time(env_id, expert_runs):
     done = np.array([info["first_success_step"] for _, _, info in expert_runs(env_id) if info["success"]])
     assert done.std() > 5, f"expert finish steps barely vary: std {done.std():.1f}"
