@@ -19,7 +19,7 @@ import tfp_bench  # noqa: F401  (first: chooses the headless GL backend before m
 import gymnasium as gym
 import mujoco
 import numpy as np
-from tfp_bench.envs import ENV_IDS, expert_rng, make_expert
+from tfp_bench.envs import A1_ENV_IDS, expert_rng, make_expert
 from tfp_bench.envs.a1.arm import FINGER_TRAVEL
 from tfp_bench.envs.a1.base import CAMERAS, OBS_MODES
 
@@ -94,7 +94,7 @@ def main() -> None:
     args = p.parse_args()
     pick = {m: time_pickcube(m, args.steps) for m in ("state", "rgb")}
     print(f"{'env':28s} {'mode':10s} {'env st/s':>9s} {'raw st/s':>9s} {'env/raw':>8s} {'vs PickCube':>12s}")
-    for env_id in ENV_IDS:
+    for env_id in A1_ENV_IDS:
         acts = expert_actions(env_id, args.steps)
         for mode in OBS_MODES:
             e, r = time_env(env_id, mode, acts), time_raw(env_id, mode, acts)

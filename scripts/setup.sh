@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Set up tfp-bench on a fresh Debian 12 machine: system GL libraries for headless
 # MuJoCo rendering (when run as root), a .venv with torch's CPU wheel first, then the
-# package with the extras named in TFP_EXTRAS (default: dev). Safe to run again.
+# package with the extras named in TFP_EXTRAS (default: dev,maniskill), then -- if SAPIEN
+# finds no Vulkan device and this is Debian 12 run as root -- Mesa 25 lavapipe from
+# bookworm-backports (ManiSkill's renderer needs Vulkan even for state observations).
+# Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-EXTRAS="${TFP_EXTRAS:-dev}"
+EXTRAS="${TFP_EXTRAS:-dev,maniskill}"
 PY="${PYTHON:-python3.11}"
 command -v "$PY" >/dev/null 2>&1 || PY=python3
 
@@ -30,4 +33,20 @@ echo "[setup] installing torch 2.13.0 (CPU wheel) first, alone"
 .venv/bin/pip install -q --disable-pip-version-check torch==2.13.0
 echo "[setup] installing tfp-bench with extras [$EXTRAS]"
 .venv/bin/pip install -q --disable-pip-version-check -e ".[$EXTRAS]"
+
+vulkan_ok() { .venv/bin/python -c "import sapien; sapien.render.RenderSystem()" >/dev/null 2>&1; }
+if .venv/bin/python -c "import sapien" >/dev/null 2>&1 && ! vulkan_ok; then
+  codename="$(. /etc/os-release 2>/dev/null && echo "${VERSION_CODENAME:-}")"
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1 && [ "$codename" = "bookworm" ]; then
+    echo "[setup] no Vulkan device for SAPIEN: installing Mesa >= 25 lavapipe from bookworm-backports"
+    echo "deb http://deb.debian.org/debian bookworm-backports main" > /etc/apt/sources.list.d/tfp-bench-backports.list
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libvulkan1
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq -t bookworm-backports mesa-vulkan-drivers
+    vulkan_ok && echo "[setup] Vulkan device found" || echo "[setup] WARNING: still no Vulkan device (see tfp-bench doctor)"
+  else
+    echo "[setup] WARNING: SAPIEN finds no Vulkan device; TFP/ShellGameTouch-v0 will not start."
+    echo "[setup]   Debian 12 as root: add bookworm-backports, apt-get install -t bookworm-backports mesa-vulkan-drivers"
+  fi
+fi
 echo "[setup] done: .venv/bin/tfp-bench doctor reports what works"

@@ -279,10 +279,15 @@ def doctor() -> None:
     table.add_row("MuJoCo rendering", f"ok ({backend})" if good else f"failed ({backend}): {escape(msg)}",
                   "" if good else "apt-get install libegl1 libgl1-mesa-dri libosmesa6, or set MUJOCO_GL=egl|osmesa")
     ok &= good
-    good, msg = _probe("import sapien; print(sapien.render.RenderSystem().device)")
+    from tfp_bench.envs.shell_game.vulkan import HOW_TO_FIX, vulkan_device
+    good, msg = vulkan_device()
     table.add_row("Vulkan device (SAPIEN)", f"ok: {escape(msg)}" if good else f"none: {escape(msg)}",
-                  "" if good else escape("ManiSkill tasks need it: on Debian 12 add bookworm-backports and "
-                                         "apt-get install -t bookworm-backports mesa-vulkan-drivers (Mesa >= 25 lavapipe)"))
+                  "" if good else escape(f"TFP/ShellGameTouch-v0 needs it. {HOW_TO_FIX}"))
+    if good:
+        good, msg = _probe("import tfp_bench, gymnasium as gym; e = gym.make('TFP/ShellGameTouch-v0'); "
+                           "o, _ = e.reset(seed=0); print(o['proprio'].shape)")
+        table.add_row("ManiSkill (ShellGameTouch)", "ok" if good else f"failed: {escape(msg)}",
+                      "" if good else "pip install -e '.[maniskill]'")
     for pkg in ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy", "mani-skill", "sapien"):
         try:
             table.add_row(pkg, md.version(pkg), "")
