@@ -6,8 +6,11 @@ with ManiSkill's own PickCube-v1 on the same CPU backend.
 Each env runs seeded random actions; an episode that ends is reset and the reset counts in
 the time (ShellGameTouch episodes are 90 steps; PickCube-v1's 50). ShellGameTouch's rgb
 mode renders two 128x128 cameras (base + hand), PickCube-v1's one (base): the table also
-gives ShellGameTouch with one camera (robot ``panda``) for a like-for-like ratio. The cores
-are shared and noisy: read the ratios, not the absolute numbers.
+gives ShellGameTouch with one camera (robot ``panda``) for a like-for-like ratio.
+ShellGameTouch's default controller is ``pd_ee_target_delta_pos`` (an IK solve per step),
+PickCube-v1's ``pd_joint_delta_pos``: the row "state, ee ctrl" runs PickCube-v1 with the
+same end-effector controller. The cores are shared and noisy: read the ratios, not the
+absolute numbers.
 """
 
 from __future__ import annotations
@@ -51,6 +54,8 @@ def main() -> None:
     cases = [
         ("TFP/ShellGameTouch-v0", "state", {"obs_mode": "state"}, args.steps),
         ("PickCube-v1", "state", {"obs_mode": "state", "sim_backend": "physx_cpu"}, args.steps),
+        ("PickCube-v1", "state, ee ctrl", {"obs_mode": "state", "sim_backend": "physx_cpu",
+                                           "control_mode": "pd_ee_target_delta_pos"}, args.steps),
         ("TFP/ShellGameTouch-v0", "rgb (2 cams)", {"obs_mode": "rgb"}, args.rgb_steps),
         ("TFP/ShellGameTouch-v0", "rgb (1 cam)", {"obs_mode": "rgb", "robot_uids": "panda"}, args.rgb_steps),
         ("PickCube-v1", "rgb (1 cam)", {"obs_mode": "rgb", "sim_backend": "physx_cpu",
@@ -61,11 +66,17 @@ def main() -> None:
         rate, resets = run(env, steps)
         env.close()
         rows.append((env_id, label, rate, resets))
-    ref = {label: rate for env_id, label, rate, _ in rows if env_id == "PickCube-v1"}
-    print(f"{'env':24s} {'mode':14s} {'steps/s':>9s} {'resets':>7s} {'vs PickCube':>12s}")
-    for env_id, label, rate, resets in rows:
-        base = ref["state"] if label == "state" else ref["rgb (1 cam)"]
-        print(f"{env_id:24s} {label:14s} {rate:9.1f} {resets:7d} {rate / base:11.2f}x")
+    rate = {(env_id, label): r for env_id, label, r, _ in rows}
+    print(f"{'env':24s} {'mode':16s} {'steps/s':>9s} {'resets':>7s}")
+    for env_id, label, r, resets in rows:
+        print(f"{env_id:24s} {label:16s} {r:9.1f} {resets:7d}")
+    sg, pc = "TFP/ShellGameTouch-v0", "PickCube-v1"
+    print("ratios (same run):")
+    for a, b, what in [(("state", sg), ("state", pc), "state vs PickCube state (its default joint controller)"),
+                       (("state", sg), ("state, ee ctrl", pc), "state vs PickCube state, same ee controller"),
+                       (("rgb (2 cams)", sg), ("rgb (1 cam)", pc), "rgb 2 cameras vs PickCube rgb 1 camera"),
+                       (("rgb (1 cam)", sg), ("rgb (1 cam)", pc), "rgb 1 camera vs PickCube rgb 1 camera")]:
+        print(f"  ShellGameTouch {what}: {rate[(a[1], a[0])] / rate[(b[1], b[0])]:.2f}x")
 
 
 if __name__ == "__main__":
