@@ -29,7 +29,8 @@ from tfp_bench.stats import Interval, difference_interval, wilson_interval
 SCHEMA = "tfp-bench/results"
 SCHEMA_VERSION = 1
 FAILURE_TAGS: tuple[str, ...] = ("Stage", "Repeat", "Target", "Exec")
-RECORDED_PACKAGES: tuple[str, ...] = ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy")
+RECORDED_PACKAGES: tuple[str, ...] = ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy",
+                                      "mani-skill", "sapien")
 EPISODE_FIELDS: tuple[str, ...] = ("seed", "success", "steps", "queries", "dt_mean", "dt_std", "dt_cv", "failure_tag")
 
 
