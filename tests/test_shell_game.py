@@ -212,3 +212,19 @@ def test_no_vulkan_is_a_clear_error():
 def test_expert_succeeds_on_100_seeds(env):
     wins = sum(_drive(env, seed, None)[-1][1]["success"] for seed in range(100))
     assert wins >= 98
+
+
+def test_maniskill_native_id_runs_batched_api():
+    """The ManiSkill task itself (torch, batched API) as ManiSkill users make it."""
+    import torch
+
+    import tfp_bench.envs.shell_game.task as task
+
+    e = gym.make(task.MANISKILL_ID, obs_mode="state", control_mode="pd_ee_target_delta_pos")
+    obs, info = e.reset(seed=0)
+    assert obs.shape == (1, 57) and int(info["oracle_info"][0]) in (0, 1, 2)
+    for _ in range(5):
+        obs, reward, term, trunc, info = e.step(torch.zeros(1, 4))
+    assert bool(info["ball_hidden"][0]) and obs.shape == (1, 57)
+    assert float(reward[0]) > 0      # the dense reward starts at step 5
+    e.close()
