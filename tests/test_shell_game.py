@@ -77,15 +77,22 @@ def test_check_env_rgb(rgb_env):
     assert obs["base_rgb"].dtype == np.uint8
 
 
-def test_same_seed_same_episode(env):
+def test_same_seed_same_episode_whatever_ran_before(env):
+    """Bit-identical episodes for a seed, also after other episodes with contacts (the
+    arm is pushed down into the table and mugs), so results never depend on the order a
+    worker runs its seeds in."""
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-0.3, 0.3, size=(20, 4)).astype(np.float32)
-    a = _rollout(env, 11, 20, actions=actions)
-    b = _rollout(env, 11, 20, actions=actions)
+    actions = rng.uniform(-0.3, 0.3, size=(60, 4)).astype(np.float32)
+    actions[:, 2] = -0.15       # steadily down: the hand ends up pressing on the table / mugs
+    actions[:, 3] = 1.0
+    a = _rollout(env, 11, 60, actions=actions)
+    _rollout(env, 12, 60, actions=actions[::-1].copy())
+    b = _rollout(env, 11, 60, actions=actions)
+    assert len(a) == len(b) == 61
     for (oa, ia), (ob, ib) in zip(a, b):
         for k in oa:
             if k != "instruction":
-                np.testing.assert_array_equal(oa[k], ob[k])
+                np.testing.assert_array_equal(oa[k], ob[k], err_msg=k)
         assert ia == ib
     c = _rollout(env, 12, 3, actions=actions)
     assert not np.array_equal(a[0][0]["ball"], c[0][0]["ball"])
@@ -228,3 +235,29 @@ def test_maniskill_native_id_runs_batched_api():
     assert bool(info["ball_hidden"][0]) and obs.shape == (1, 57)
     assert float(reward[0]) > 0      # the dense reward starts at step 5
     e.close()
+
+
+def test_collect_train_and_evaluate_a_memory_agent(tmp_path):
+    """Demos -> EATB training -> a learned agent through the executor: the 4-D delta
+    actions are predicted as they are (no joint-relative chunks)."""
+    import torch
+
+    from tfp_bench.checkpoint import load_checkpoint
+    from tfp_bench.dataset import collect
+    from tfp_bench.executor import ExecutorConfig
+    from tfp_bench.harness import Session
+    from tfp_bench.training import TrainConfig, train
+
+    demos = tmp_path / "demos"
+    collect(ENV_ID, 2, demos)
+    tiny = {"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1}
+    ck = train(demos, "tfp", tmp_path / "tfp.pt", TrainConfig(steps=4, batch_episodes=2, unroll=3, log_every=2),
+               policy_overrides=tiny)
+    cfg = load_checkpoint(ck, agent="tfp", env_id=ENV_ID, track="state")["policy_config"]
+    assert cfg["action_dim"] == 4 and cfg["relative_actions"] is False
+    s = Session.build(ENV_ID, "state", "tfp", ExecutorConfig(), {"checkpoint": str(ck)})
+    rec_a, td_a = s.run_episode(1_000_000)
+    rec_b, td_b = s.run_episode(1_000_000)
+    assert rec_a == rec_b and torch.equal(td_a.get("action"), td_b.get("action"))
+    assert td_a.get("action").shape[-2:] == (10, 4)
+    s.close()

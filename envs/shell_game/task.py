@@ -35,6 +35,7 @@ importing this module).
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 import numpy as np
@@ -73,10 +74,32 @@ class ShellGameTouchTask(BaseEnv):
     MUG_YAW = np.pi / 2   # the handle points to +y (away from the camera's line of sight)
 
     def __init__(self, *args, robot_uids: str = "panda_wristcam", robot_init_qpos_noise: float = 0.02,
-                 **kwargs) -> None:
+                 num_envs: int = 1, reconfiguration_freq: int | None = None, **kwargs) -> None:
         self.robot_init_qpos_noise = robot_init_qpos_noise
         kwargs.setdefault("sim_config", dict(sim_freq=100, control_freq=20))
-        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+        if reconfiguration_freq is None:
+            # One CPU env rebuilds its scene at every reset: PhysX keeps per-scene state
+            # (broadphase and contact-pair order) across a re-pose, so with a reused scene
+            # an episode with contacts depends on the episodes before it (measured: the
+            # same seed and actions diverge by 1e-4 rad within a few contact steps). A
+            # rebuild costs ~0.08 s (``_clear`` skips ManiSkill's forced gc.collect on CPU,
+            # which is most of the original's reset time). Batched GPU envs keep one scene.
+            reconfiguration_freq = 1 if num_envs == 1 else 0
+        super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs,
+                         reconfiguration_freq=reconfiguration_freq, **kwargs)
+
+    def _clear(self) -> None:
+        """ManiSkill's scene teardown, without its forced full ``gc.collect()`` when the
+        scene is on the CPU (the collect exists to free GPU memory; Python's own
+        collector still runs)."""
+        if self.scene is None or self.scene.gpu_sim_enabled:
+            super()._clear()
+            return
+        gc_collect, gc.collect = gc.collect, (lambda *a, **k: 0)
+        try:
+            super()._clear()
+        finally:
+            gc.collect = gc_collect
 
     # ------------------------------------------------------------------ scene
     @property
@@ -147,6 +170,7 @@ class ShellGameTouchTask(BaseEnv):
         """Every env's mugs on the table, or ``HIDE_HEIGHT`` above it where ``hidden`` (num_envs,)."""
         q = torch.tensor([np.cos(self.MUG_YAW / 2), 0.0, 0.0, np.sin(self.MUG_YAW / 2)],
                          dtype=torch.float32, device=self.device)
+        self._mugs_hidden = hidden.clone()
         lift = self.HIDE_HEIGHT * hidden.float()
         for i, m in enumerate(self.mugs):
             p = self.mug_table_xyz[:, i].clone()
@@ -160,7 +184,9 @@ class ShellGameTouchTask(BaseEnv):
     def _after_control_step(self) -> None:
         # the step being finished is number elapsed + 1: the mugs come down as step 5 ends,
         # so the observation returned by step 5 (and every later one) shows them covering
-        self._place_mugs(self._hidden_after_step())
+        hidden = self._hidden_after_step()
+        if not torch.equal(hidden, self._mugs_hidden):   # re-pose only when a phase changes
+            self._place_mugs(hidden)
         if self.gpu_sim_enabled:
             self.scene._gpu_apply_all()
 
