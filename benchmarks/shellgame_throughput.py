@@ -66,6 +66,14 @@ def main() -> None:
         rate, resets = run(env, steps)
         env.close()
         rows.append((env_id, label, rate, resets))
+    for rebuild in (True, False):
+        env = gym.make("TFP/ShellGameTouch-v0", rebuild_on_reset=rebuild)
+        env.reset(seed=0)
+        t0 = time.perf_counter()
+        for seed in range(1, 21):
+            env.reset(seed=seed)
+        print(f"ShellGameTouch reset, rebuild_on_reset={rebuild}: {(time.perf_counter() - t0) / 20 * 1e3:.1f} ms")
+        env.close()
     rate = {(env_id, label): r for env_id, label, r, _ in rows}
     print(f"{'env':24s} {'mode':16s} {'steps/s':>9s} {'resets':>7s}")
     for env_id, label, r, resets in rows:

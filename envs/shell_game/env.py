@@ -48,12 +48,17 @@ class ShellGameConfig:
         robot_uids: ``panda_wristcam`` (base + hand camera) or ``panda`` (base camera only).
         sim_backend: ``physx_cpu`` (default) or ``physx_cuda``.
         control_dt: seconds per env step (the task runs at 20 Hz; fixed).
+        rebuild_on_reset: rebuild the PhysX/SAPIEN scene at every reset (default). With
+            ``False`` a reset only re-poses objects (about 20x faster per reset), but
+            PhysX keeps per-scene state, so an episode with contacts then depends on the
+            episodes before it: the same seed no longer gives the same episode.
     """
 
     control_mode: str = "pd_ee_target_delta_pos"
     robot_uids: str = "panda_wristcam"
     sim_backend: str = "physx_cpu"
     control_dt: float = 0.05
+    rebuild_on_reset: bool = True
 
     def __post_init__(self) -> None:
         if self.control_mode not in CONTROL_MODES:
@@ -91,7 +96,8 @@ class ShellGameTouchEnv(gym.Env):
         self.task = ShellGameTouchTask(
             num_envs=1, obs_mode="rgb" if self.cameras else "state_dict", reward_mode="normalized_dense",
             control_mode=self.config.control_mode, robot_uids=self.config.robot_uids,
-            sim_backend=self.config.sim_backend, render_mode="rgb_array" if render_mode else None)
+            sim_backend=self.config.sim_backend, render_mode="rgb_array" if render_mode else None,
+            reconfiguration_freq=1 if self.config.rebuild_on_reset else 0)
         single = self.task.single_action_space
         self.action_space = spaces.Box(single.low.astype(np.float32), single.high.astype(np.float32), dtype=np.float32)
         obs = {"proprio": _box((18,)), "tcp_pose": _box((7,))}
