@@ -22,11 +22,13 @@ Protocol facts follow ``shared/reference/shellgame_touch.md``: Panda (``panda_wr
 base + hand cameras, 128 x 128, fov 90 deg), base at (-0.615, 0, 0), rest qpos
 [0, 0, 0, -2pi/3, 0, 2pi/3, pi/4, 0.04, 0.04], 20 Hz control, 100 Hz physics, mugs 0.2 m
 apart along y, hidden by lifting them ``HIDE_HEIGHT`` (1000 m) as the original does.
-Differences from the original, each deliberate: the scene is built once and every reset
-only re-poses objects (the original reconfigures on each reset); the mug is built from
-primitives (``mug.py``) instead of YCB ``025_mug``; mugs and ball are kinematic (the
-original's are dynamic), so a mug placed over the ball never tilts on it, which would
-leak the answer into the mug poses.
+Differences from the original, each deliberate: the mug is built from primitives
+(``mug.py``) instead of YCB ``025_mug`` (nothing is downloaded); mugs and ball are
+kinematic (the original's are dynamic: lifted 1000 m they fall during the cue and slide
+after being put back, the one over the ball differently, which shows the answer); a CPU
+reset rebuilds the scene like the original's, but without its forced ``gc.collect()``
+(77 ms instead of ~370 ms), because a re-posed scene keeps PhysX state that makes
+episodes depend on earlier ones (``reconfiguration_freq=0`` re-poses instead).
 
 Batched like every ManiSkill task: ``num_envs > 1`` with ``sim_backend="physx_cuda"``
 where CUDA exists (``gym.make("TFP-ShellGameTouch-v0", num_envs=..., ...)`` after
