@@ -191,6 +191,25 @@ def test_rgb_shows_the_ball_only_during_the_cue(rgb_env):
             np.testing.assert_array_equal(runs[0][t][0][cam], runs[2][t][0][cam])
 
 
+@pytest.mark.parametrize("mode, at_success", [("dense", 3.0), ("normalized_dense", 1.0), ("sparse", 1.0)])
+def test_reward_modes(mode, at_success):
+    e = gym.make(ENV_ID, reward_mode=mode)
+    e.reset(seed=2)
+    expert = make_expert(ENV_ID, expert_rng(2))
+    expert.reset(e)
+    rewards = []
+    for _ in range(90):
+        _, r, term, trunc, info = e.step(expert.act(e))
+        rewards.append(r)
+        if term or trunc:
+            break
+    e.close()
+    assert info["success"] and rewards[-1] == pytest.approx(at_success)
+    assert rewards[:4] == [0.0] * 4                      # nothing to earn while the ball is shown
+    if mode != "sparse":
+        assert 0 < rewards[10] < rewards[-1]
+
+
 def test_bad_input(env):
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(4,\)"):
@@ -203,6 +222,10 @@ def test_bad_input(env):
         env.reset(seed=0, options={"cup": 1})
     with pytest.raises(ValueError, match="valid obs modes"):
         gym.make(ENV_ID, obs_mode="depth")
+    with pytest.raises(ValueError, match="unknown reward_mode"):
+        gym.make(ENV_ID, reward_mode="shaped")
+    with pytest.raises(ValueError, match="unknown control_mode"):
+        gym.make(ENV_ID, control_mode="pd_ee_pose")
 
 
 def test_no_vulkan_is_a_clear_error():

@@ -48,6 +48,9 @@ class ShellGameConfig:
         robot_uids: ``panda_wristcam`` (base + hand camera) or ``panda`` (base camera only).
         sim_backend: ``physx_cpu`` (default) or ``physx_cuda``.
         control_dt: seconds per env step (the task runs at 20 Hz; fixed).
+        reward_mode: ``normalized_dense`` (default; the original's dense reward / 3),
+            ``dense`` (0 during the cue, reaching + static terms, 3 on success) or
+            ``sparse`` (1 on success).
         rebuild_on_reset: rebuild the PhysX/SAPIEN scene at every reset (default). With
             ``False`` a reset only re-poses objects (about 20x faster per reset), but
             PhysX keeps per-scene state, so an episode with contacts then depends on the
@@ -58,9 +61,12 @@ class ShellGameConfig:
     robot_uids: str = "panda_wristcam"
     sim_backend: str = "physx_cpu"
     control_dt: float = 0.05
+    reward_mode: str = "normalized_dense"
     rebuild_on_reset: bool = True
 
     def __post_init__(self) -> None:
+        if self.reward_mode not in ("normalized_dense", "dense", "sparse"):
+            raise ValueError(f"unknown reward_mode {self.reward_mode!r}; valid: normalized_dense, dense, sparse")
         if self.control_mode not in CONTROL_MODES:
             raise ValueError(f"unknown control_mode {self.control_mode!r}; valid: {', '.join(CONTROL_MODES)}")
         if self.robot_uids not in ("panda_wristcam", "panda"):
@@ -94,7 +100,7 @@ class ShellGameTouchEnv(gym.Env):
         self.cameras = {k: v for k, v in CAMERAS.items()
                         if "rgb" in obs_mode and (k != "hand_rgb" or self.config.robot_uids == "panda_wristcam")}
         self.task = ShellGameTouchTask(
-            num_envs=1, obs_mode="rgb" if self.cameras else "state_dict", reward_mode="normalized_dense",
+            num_envs=1, obs_mode="rgb" if self.cameras else "state_dict", reward_mode=self.config.reward_mode,
             control_mode=self.config.control_mode, robot_uids=self.config.robot_uids,
             sim_backend=self.config.sim_backend, render_mode="rgb_array" if render_mode else None,
             reconfiguration_freq=1 if self.config.rebuild_on_reset else 0)
