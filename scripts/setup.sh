@@ -39,7 +39,9 @@ if .venv/bin/python -c "import sapien" >/dev/null 2>&1 && ! vulkan_ok; then
   codename="$(. /etc/os-release 2>/dev/null && echo "${VERSION_CODENAME:-}")"
   if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1 && [ "$codename" = "bookworm" ]; then
     echo "[setup] no Vulkan device for SAPIEN: installing Mesa >= 25 lavapipe from bookworm-backports"
-    echo "deb http://deb.debian.org/debian bookworm-backports main" > /etc/apt/sources.list.d/tfp-bench-backports.list
+    if ! grep -rqs "bookworm-backports" /etc/apt/sources.list /etc/apt/sources.list.d/; then
+      echo "deb http://deb.debian.org/debian bookworm-backports main" > /etc/apt/sources.list.d/tfp-bench-backports.list
+    fi
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libvulkan1
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq -t bookworm-backports mesa-vulkan-drivers
