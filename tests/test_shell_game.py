@@ -284,3 +284,27 @@ def test_collect_train_and_evaluate_a_memory_agent(tmp_path):
     assert rec_a == rec_b and torch.equal(td_a.get("action"), td_b.get("action"))
     assert td_a.get("action").shape[-2:] == (10, 4)
     s.close()
+
+
+def test_evaluation_results_do_not_depend_on_workers(tmp_path):
+    """Random chunks hit the table and mugs; the results file is the same for 1 or 2
+    workers (seed order per worker differs) and for a rerun."""
+    from tfp_bench.evaluation import EvalConfig, evaluate
+
+    def strip(doc):
+        return {k: v for k, v in doc.items() if k != "created"}
+
+    a = evaluate(EvalConfig(env_id=ENV_ID, agent="random", episodes=3), tmp_path / "a")
+    b = evaluate(EvalConfig(env_id=ENV_ID, agent="random", episodes=3, workers=2), tmp_path / "b")
+    assert strip(a) == strip(b)
+    assert [e["steps"] for e in a["episodes"]] == [90, 90, 90]
+
+
+@pytest.mark.slow
+def test_oracle_through_the_adaptive_executor(tmp_path):
+    from tfp_bench.evaluation import EvalConfig, evaluate
+
+    doc = evaluate(EvalConfig(env_id=ENV_ID, agent="oracle", episodes=100, workers=2), tmp_path)
+    assert doc["summary"]["successes"] >= 98
+    cvs = [e["dt_cv"] for e in doc["episodes"]]
+    assert sum(cv > 0 for cv in cvs) >= 90     # irregular query intervals in nearly every episode
