@@ -215,6 +215,18 @@ def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default:
     console.print(f"rendered {md_path} and {html_path}")
 
 
+@app.command("compare")
+def compare_(results: list[str] = typer.Argument(..., help="results.json files of one env"),
+             baseline: str = typer.Option("reactive", help="agent the differences are taken against")) -> None:
+    """Print a markdown table: success, Wilson 95% CI, difference to a baseline, failure tags."""
+    from tfp_bench.compare import comparison_table, load_results
+
+    try:
+        print(comparison_table(load_results(results), baseline))
+    except ValueError as exc:
+        _fail(str(exc))
+
+
 @app.command("submit")
 def submit_(results: str = typer.Argument(..., help="path of a results.json"),
             root: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:

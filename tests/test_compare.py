@@ -1,0 +1,36 @@
+"""The comparison table against a baseline agent."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tfp_bench.compare import comparison_table, load_results
+
+
+def _doc(agent, successes, n=100, env="TFP/ShellGameTouch-v0", tag="Target"):
+    eps = [{"seed": i, "success": i < successes, "failure_tag": None if i < successes else tag, "dt_mean": 0.4}
+           for i in range(n)]
+    return {"env": {"id": env}, "agent": {"name": agent, "checkpoint_sha256": "ab" * 32},
+            "summary": {"successes": successes, "episodes": n}, "episodes": eps}
+
+
+def test_rows_intervals_and_differences():
+    table = comparison_table([_doc("tfp", 92), _doc("reactive", 40)]).splitlines()
+    assert table[2].startswith("| tfp | 92/100 | [85.0, 95.9] | +52.0 [+41.0, +63.0] | Target 8 | 0.400 | `abababababab` |")
+    assert table[3].startswith("| reactive | 40/100 | [30.9, 49.8] | - | Target 60 |")
+
+
+def test_errors_name_the_problem(tmp_path):
+    with pytest.raises(ValueError, match="different envs"):
+        comparison_table([_doc("tfp", 9), _doc("reactive", 4, env="TFP/ObjectSwap-v0")])
+    with pytest.raises(ValueError, match="2 results files for the baseline 'reactive'"):
+        comparison_table([_doc("reactive", 9), _doc("reactive", 4)])
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="bad.json: not a readable results file"):
+        load_results([bad])
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(_doc("gru", 5)))
+    assert load_results([good])[0]["agent"]["name"] == "gru"

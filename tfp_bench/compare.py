@@ -1,0 +1,50 @@
+"""A comparison table of results files against a baseline agent: success with its Wilson
+95% interval, the Wald interval of the difference to the baseline (the paper's
+statistic), failure tags, mean query interval and the checkpoint's hash."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from tfp_bench.stats import difference_interval, wilson_interval
+
+
+def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
+    docs = []
+    for p in paths:
+        try:
+            docs.append(json.loads(Path(p).read_text()))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{p}: not a readable results file ({exc})") from exc
+    return docs
+
+
+def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
+    """Markdown table, one row per results file, in the order given."""
+    envs = {d["env"]["id"] for d in docs}
+    if len(envs) != 1:
+        raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
+    base = [d for d in docs if d["agent"]["name"] == baseline]
+    if len(base) > 1:
+        raise ValueError(f"{len(base)} results files for the baseline {baseline!r}; pass one")
+    lines = [f"| agent | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | failure tags | "
+             "mean dt (s) | checkpoint sha256 |", "|---|---|---|---|---|---|---|"]
+    for d in docs:
+        s, n = d["summary"]["successes"], d["summary"]["episodes"]
+        w = wilson_interval(s, n).as_percent()
+        if base and d is not base[0]:
+            b = base[0]["summary"]
+            diff = difference_interval(s, n, b["successes"], b["episodes"]).as_percent()
+            vs = f"{diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}]"
+        else:
+            vs = "-"
+        tags = Counter(e["failure_tag"] for e in d["episodes"] if not e["success"] and e.get("failure_tag"))
+        tag_text = ", ".join(f"{k} {v}" for k, v in tags.most_common()) or "-"
+        dt = sum(e["dt_mean"] for e in d["episodes"]) / max(len(d["episodes"]), 1)
+        sha = d["agent"].get("checkpoint_sha256") or "-"
+        lines.append(f"| {d['agent']['name']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | {vs} | {tag_text} | "
+                     f"{dt:.3f} | {'`' + sha[:12] + '`' if sha != '-' else '-'} |")
+    return "\n".join(lines)
