@@ -84,17 +84,21 @@ class ShellGameTouchTask(BaseEnv):
             # (broadphase and contact-pair order) across a re-pose, so with a reused scene
             # an episode with contacts depends on the episodes before it (measured: the
             # same seed and actions diverge by 1e-4 rad within a few contact steps). A
-            # rebuild costs ~0.08 s (``_clear`` skips ManiSkill's forced gc.collect on CPU,
-            # which is most of the original's reset time). Batched GPU envs keep one scene.
+            # rebuild costs ~0.08 s (``_clear`` runs ManiSkill's forced gc.collect, most of
+            # the original's reset time, only now and then). Batched GPU envs keep one scene.
             reconfiguration_freq = 1 if num_envs == 1 else 0
         super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs,
                          reconfiguration_freq=reconfiguration_freq, **kwargs)
 
+    GC_EVERY = 20   # rebuilds between full garbage collections on CPU
+
     def _clear(self) -> None:
-        """ManiSkill's scene teardown, without its forced full ``gc.collect()`` when the
-        scene is on the CPU (the collect exists to free GPU memory; Python's own
-        collector still runs)."""
-        if self.scene is None or self.scene.gpu_sim_enabled:
+        """ManiSkill's scene teardown. On the CPU its forced full ``gc.collect()`` (there
+        to free GPU memory; ~0.28 s, most of a rebuild) runs only every ``GC_EVERY``
+        rebuilds: often enough that the old scenes' reference cycles are freed (memory
+        stays flat over hundreds of resets), rarely enough to cost ~14 ms a reset."""
+        self._clears = getattr(self, "_clears", 0) + 1
+        if self.scene is None or self.scene.gpu_sim_enabled or self._clears % self.GC_EVERY == 0:
             super()._clear()
             return
         gc_collect, gc.collect = gc.collect, (lambda *a, **k: 0)
