@@ -26,6 +26,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from gymnasium import spaces
 
 from ..spaces import instruction_space, validate_box_action
@@ -135,8 +136,6 @@ class ShellGameTouchEnv(gym.Env):
 
     def step(self, action: Any):
         act = validate_box_action(action, self.action_space)
-        import torch
-
         raw, reward, terminated, truncated, info = self.task.step(torch.as_tensor(act, dtype=torch.float32))
         info = self._info(info)
         self._last_info = info

@@ -68,6 +68,7 @@ class ShellGameExpert:
             raise ValueError(f"ShellGameExpert drives control_mode 'pd_ee_target_delta_pos', the env uses "
                              f"{env.config.control_mode!r}")
         cfg, rng = self.config, self.rng
+        self._dt = env.config.control_dt
         start = env.controller_target()
         mugs = env.mug_positions()
         centre = mugs[1]
@@ -90,7 +91,7 @@ class ShellGameExpert:
         cfg = self.config
         dist = float(np.linalg.norm(b - a))
         factor = self.rng.uniform(1 - cfg.speed_jitter, 1 + cfg.speed_jitter)
-        n = max(cfg.min_steps, int(np.ceil(dist / cfg.tcp_speed / 0.05 * factor)))
+        n = max(cfg.min_steps, int(np.ceil(dist / cfg.tcp_speed / self._dt * factor)))
         return [a + (b - a) * s for s in min_jerk(n)]
 
     def _next(self, i: int) -> np.ndarray:

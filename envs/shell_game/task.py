@@ -166,17 +166,19 @@ class ShellGameTouchTask(BaseEnv):
             hidden[env_idx] = True          # a new episode starts with the cue
             self._place_mugs(hidden)
 
+    def _steps(self) -> torch.Tensor:
+        """(num_envs,) control steps elapsed in each env's episode."""
+        return torch.as_tensor(self.elapsed_steps, device=self.device).reshape(-1).expand(self.num_envs)
+
     def _hidden_after_step(self) -> torch.Tensor:
         """(num_envs,) bool: the mugs are out once the step in progress ends (step number
         elapsed + 1 < ``CUE_STEPS``)."""
-        steps = torch.as_tensor(self.elapsed_steps, device=self.device).reshape(-1).expand(self.num_envs)
-        return (steps + 1 < self.CUE_STEPS).clone()
+        return (self._steps() + 1 < self.CUE_STEPS).clone()
 
     def _place_mugs(self, hidden: torch.Tensor) -> None:
         """Every env's mugs on the table, or ``HIDE_HEIGHT`` above it where ``hidden`` (num_envs,)."""
         q = torch.tensor([np.cos(self.MUG_YAW / 2), 0.0, 0.0, np.sin(self.MUG_YAW / 2)],
                          dtype=torch.float32, device=self.device)
-        self._mugs_hidden = hidden.clone()
         lift = self.HIDE_HEIGHT * hidden.float()
         for i, m in enumerate(self.mugs):
             p = self.mug_table_xyz[:, i].clone()
@@ -185,14 +187,13 @@ class ShellGameTouchTask(BaseEnv):
 
     def cue_visible(self) -> torch.Tensor:
         """(num_envs,) bool: the ball is visible (the mugs are out) at the current step."""
-        return torch.as_tensor(self.elapsed_steps, device=self.device) < self.CUE_STEPS
+        return self._steps() < self.CUE_STEPS
 
     def _after_control_step(self) -> None:
         # the step being finished is number elapsed + 1: the mugs come down as step 5 ends,
         # so the observation returned by step 5 (and every later one) shows them covering
-        hidden = self._hidden_after_step()
-        if not torch.equal(hidden, self._mugs_hidden):   # re-pose only when a phase changes
-            self._place_mugs(hidden)
+        if (self._steps() + 1 == self.CUE_STEPS).any():   # re-pose only when the cue ends
+            self._place_mugs(self._hidden_after_step())
         if self.gpu_sim_enabled:
             self.scene._gpu_apply_all()
 
@@ -221,7 +222,7 @@ class ShellGameTouchTask(BaseEnv):
     def _get_obs_extra(self, info: dict) -> dict[str, torch.Tensor]:
         """TCP pose always; mug poses (zeros while they are out of the scene) and the ball's
         position (zeros once it is covered) with its visibility flag. Never the oracle."""
-        visible = self.cue_visible().reshape(-1).expand(self.num_envs)
+        visible = self.cue_visible()
         mugs = torch.stack([m.pose.raw_pose for m in self.mugs], 1)    # (B, 3, 7)
         mugs = torch.where(visible[:, None, None], torch.zeros_like(mugs), mugs)
         ball = torch.where(visible[:, None], self.ball.pose.p, torch.zeros_like(self.ball.pose.p))
