@@ -3,7 +3,7 @@
 # demos with the same budget and seed, evaluated on the protocol's 100 test seeds under
 # the adaptive executor, results added to leaderboards/.
 #   bash scripts/ablation.sh [BUDGET] [ENV ...]
-# BUDGET: quick | full (see `tfp-bench train --help`); ENVs default to all three tasks.
+# BUDGET: quick | full | large (see `tfp-bench train --help`); ENVs default to all three tasks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUDGET="${1:-quick}"

@@ -40,3 +40,9 @@ def test_collect(tmp_path):
     r = runner.invoke(app, ["collect", "--env", "TFP/ObjectSwap-v0", "--episodes", "1", "--out", str(tmp_path / "d")])
     assert r.exit_code == 0, r.output
     assert "expert success 1/1" in r.output
+
+
+def test_unknown_budget_is_a_clear_error_before_any_work(tmp_path):
+    r = runner.invoke(app, ["train", "--agent", "tfp", "--budget", "huge", "--out", str(tmp_path / "ck.pt")])
+    assert r.exit_code == 2 and "unknown budget 'huge'; valid: quick, full, large" in r.output
+    assert not (tmp_path / "ck.pt").exists()

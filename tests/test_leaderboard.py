@@ -10,7 +10,7 @@ import pytest
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.leaderboard import SubmissionError, render, submit
 from tfp_bench.protocol import test_seeds as eval_seeds
-from tfp_bench.results import build_results, compare
+from tfp_bench.results import build_results, compare, config_hash
 from tfp_bench.validation import validate_results
 
 
@@ -36,11 +36,31 @@ def test_good_file_is_accepted_and_rendered(tmp_path):
          "high": 88.8, "episodes": 20, "source": "paper, real A1 robot"}]}))
     md_path, html_path = render(tmp_path / "lb")
     md = md_path.read_text()
-    assert "| gru | 80.0 | [71.1, 86.7] | 100 | adaptive |" in md
+    assert "| gru | 80.0 | [71.1, 86.7] | 100 | adaptive | - |" in md  # no train config: no training label
     assert "*TFP (reported: paper, real A1 robot)* | 75.0 | [53.1, 88.8] | 20 |" in md
     assert md.index("| gru |") < md.index("*TFP (reported")  # measured rows first
     html = html_path.read_text()
     assert html.count("<svg") == 1 and "class='rep'" in html and "class='run'" in html
+
+
+def test_training_label_tells_budgets_apart(tmp_path):
+    from tfp_bench.leaderboard import training_label
+
+    sha = "1c53506d7a29515090d4ba38419eae982bd8e46b7903dabb5774b8f0a03e799d"
+    assert training_label({"train": {"steps": 40000, "mode": "eatb"}, "dataset_sha256": sha}) == "40k steps, data 1c53506d"
+    assert training_label({"train": {"steps": 6500, "mode": "shuffled"}}) == "6500 steps (shuffled)"
+    assert training_label({"memory": "gru"}) == "-"
+    root = tmp_path / "lb"
+    for steps, successes in ((20000, 6), (40000, 23)):
+        doc = make_doc(successes=successes, agent="tfp")
+        doc["agent"]["config"] = {"train": {"steps": steps, "mode": "eatb"}, "dataset_sha256": sha}
+        doc["agent"]["config_hash"] = config_hash(doc["agent"]["config"])
+        path = tmp_path / f"r{steps}.json"
+        path.write_text(json.dumps(doc))
+        submit(path, root)
+    md = render(root)[0].read_text()
+    assert "| tfp | 23.0 | [15.8, 32.2] | 100 | adaptive | 40k steps, data 1c53506d |" in md
+    assert "| tfp | 6.0 | [2.8, 12.5] | 100 | adaptive | 20k steps, data 1c53506d |" in md
 
 
 @pytest.mark.parametrize("mutate,expected", [

@@ -139,9 +139,13 @@ def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: in
     return path
 
 
-# quick: the default `run` (about 10 minutes of training on two cores; learns little);
-# full: the ablation protocol of leaderboards/README.md.
-BUDGETS = {"quick": {"demos": 100, "steps": 6000}, "full": {"demos": 100, "steps": 20000}}
+# quick: the default `run` (about 10 minutes of training on two cores; enough for
+# ShellGameTouch, not for the A1 tasks); full: the first A1 ablation of
+# leaderboards/README.md; large: the A1 budget at which manipulation is learned (about an
+# hour of one CPU core per agent).
+BUDGETS = {"quick": {"demos": 100, "steps": 6000}, "full": {"demos": 100, "steps": 20000},
+           "large": {"demos": 300, "steps": 40000}}
+BUDGET_HELP = " | ".join(f"{k} ({v['demos']} demos, {v['steps']} steps)" for k, v in BUDGETS.items())
 LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
 
 
@@ -160,7 +164,7 @@ def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Pa
 @app.command("train")
 def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LEARNED)}"),
            env_id: str = EnvOpt, track: str = TrackOpt,
-           budget: str = typer.Option("quick", help="quick (100 demos, 6000 steps) | full (100 demos, 20000 steps)"),
+           budget: str = typer.Option("quick", help=BUDGET_HELP),
            steps: int = typer.Option(0, min=0, help="override the budget's optimiser steps"),
            mode: str = typer.Option("eatb", help="eatb | shuffled | full-episode"),
            seed: int = typer.Option(0, help="training seed"),
@@ -179,7 +183,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         env_id: str = EnvOpt, track: str = TrackOpt,
         episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
         schedule: str = SchedOpt, workers: int = typer.Option(2, min=1, help="worker processes"),
-        budget: str = typer.Option("quick", help="training budget for learned agents: quick | full"),
+        budget: str = typer.Option("quick", help=f"training budget for learned agents: {BUDGET_HELP}"),
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
     """Collect demos and train if needed (learned agents), evaluate, write results, update the leaderboard."""
     from tfp_bench.checkpoint import default_path

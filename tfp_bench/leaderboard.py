@@ -58,6 +58,20 @@ def load_entries(root: Path = DEFAULT_DIR) -> list[dict[str, Any]]:
     return entries
 
 
+def training_label(agent_config: dict[str, Any]) -> str:
+    """How a learned agent was trained, from its results config: optimiser steps, mode and
+    the first 8 hex digits of its dataset's sha256 (``-`` for agents with no training)."""
+    train = agent_config.get("train")
+    if not isinstance(train, dict) or "steps" not in train:
+        return "-"
+    steps = int(train["steps"])
+    label = f"{steps // 1000}k steps" if steps % 1000 == 0 else f"{steps} steps"
+    if train.get("mode", "eatb") != "eatb":
+        label += f" ({train['mode']})"
+    sha = agent_config.get("dataset_sha256")
+    return label + (f", data {sha[:8]}" if isinstance(sha, str) else "")
+
+
 def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
     """track -> env id -> rows (measured first, best first; then reported)."""
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
@@ -67,6 +81,7 @@ def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
             "agent": doc["agent"]["name"] + (" (privileged reference)" if doc["agent"].get("privileged") else ""),
             "rate": 100 * s["success_rate"], "low": 100 * s["wilson95"][0], "high": 100 * s["wilson95"][1],
             "episodes": s["episodes"], "executor": doc["executor"]["schedule"],
+            "training": training_label(doc["agent"].get("config") or {}),
             "date": doc["created"][:10], "commit": (doc["code"].get("git_commit") or "?")[:8]
             + ("+dirty" if doc["code"].get("git_dirty") else ""), "reported": False})
     reported = root / "reported.json"
@@ -74,7 +89,7 @@ def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
         for r in json.loads(reported.read_text())["rows"]:
             out.setdefault(r["track"], {}).setdefault(r["env_id"], []).append({
                 "agent": r["agent"], "rate": r["rate"], "low": r.get("low"), "high": r.get("high"),
-                "episodes": r.get("episodes"), "executor": "-", "date": "-", "commit": "-",
+                "episodes": r.get("episodes"), "executor": "-", "training": "-", "date": "-", "commit": "-",
                 "reported": True, "source": r["source"]})
     for envs in out.values():
         for rows in envs.values():
@@ -95,13 +110,13 @@ def render_markdown(root: Path = DEFAULT_DIR) -> str:
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):
             lines += [f"## {env_id} — {track} track", "",
-                      "| agent | success % | 95% CI | episodes | executor | date | commit |",
-                      "|---|---|---|---|---|---|---|"]
+                      "| agent | success % | 95% CI | episodes | executor | training | date | commit |",
+                      "|---|---|---|---|---|---|---|---|"]
             for r in rows:
                 agent = f"*{r['agent']} (reported: {r['source']})*" if r["reported"] else r["agent"]
                 ci = "-" if r["low"] is None else f"[{_fmt(r['low'])}, {_fmt(r['high'])}]"
                 lines.append(f"| {agent} | {_fmt(r['rate'])} | {ci} | {r['episodes'] or '-'} | "
-                             f"{r['executor']} | {r['date']} | {r['commit']} |")
+                             f"{r['executor']} | {r['training']} | {r['date']} | {r['commit']} |")
             lines.append("")
     return "\n".join(lines)
 
@@ -120,7 +135,8 @@ def render_html(root: Path = DEFAULT_DIR) -> str:
             for i, r in enumerate(rows):
                 y = 10 + i * bar_h
                 w = width * r["rate"] / 100
-                label = html.escape(r["agent"] + (" (reported)" if r["reported"] else ""))
+                extra = " (reported)" if r["reported"] else (f" [{r['training']}]" if r["training"] != "-" else "")
+                label = html.escape(r["agent"] + extra)
                 svg.append(f"<text x='0' y='{y + 14}' font-size='12'>{label}</text>")
                 svg.append(f"<rect class='{'rep' if r['reported'] else 'run'}' x='{label_w}' y='{y + 3}' "
                            f"width='{w:.1f}' height='{bar_h - 8}'/>")
