@@ -46,3 +46,15 @@ def test_unknown_budget_is_a_clear_error_before_any_work(tmp_path):
     r = runner.invoke(app, ["train", "--agent", "tfp", "--budget", "huge", "--out", str(tmp_path / "ck.pt")])
     assert r.exit_code == 2 and "unknown budget 'huge'; valid: quick, full, large" in r.output
     assert not (tmp_path / "ck.pt").exists()
+
+
+def test_a_stale_run_folder_is_set_aside_not_lost(tmp_path):
+    from tfp_bench.cli import _set_aside
+
+    run = tmp_path / "tfp__TFP_ObjectSwap-v0__state__adaptive"
+    for n in (1, 2):
+        (run / "episodes").mkdir(parents=True)
+        (run / "episodes" / "1000000.json").write_text(str(n))
+        _set_aside(run)
+        assert not run.exists() and (tmp_path / f"{run.name}.prev{n}" / "episodes" / "1000000.json").read_text() == str(n)
+    _set_aside(run)  # nothing there: nothing to do

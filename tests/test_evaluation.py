@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -93,3 +94,25 @@ def test_oracle_through_the_executor_keeps_the_expert_success(env_id, tmp_path):
     # the adaptive rule cuts chunks at grasps and releases, so intervals are irregular in
     # nearly every episode (a transition that falls on a chunk's last step cuts nothing)
     assert sum(cv > 0 for cv in cvs) >= 90 and sum(cvs) / len(cvs) > 0.05, cvs
+
+
+def test_resuming_a_folder_of_another_run_is_refused(tmp_path):
+    out = tmp_path / "run"
+    evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=1), out)
+    identity = json.loads((out / "run.json").read_text())
+    assert identity["agent"] == "random" and identity["checkpoint_sha256"] is None
+    # more episodes of the same run resume it
+    assert evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=2), out)["summary"]["episodes"] == 2
+    with pytest.raises(ValueError, match=r"holds 2 episode\(s\) of a different run \(agent: folder has 'random', "
+                                         r"this run has 'oracle'.*another --out"):
+        evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="oracle", episodes=2), out)
+    with pytest.raises(ValueError, match=r"different run \(executor settings differ\)"):
+        evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=2,
+                            executor=ExecutorConfig(schedule="full")), out)
+    assert len(load_records(out)) == 2  # nothing was mixed in or lost
+    (out / "run.json").write_text("{broken")
+    with pytest.raises(ValueError, match=r"cannot read run.json"):
+        evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=2), out)
+    (out / "run.json").unlink()
+    with pytest.raises(ValueError, match=r"holds 2 episode\(s\) but no run.json"):
+        evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=2), out)

@@ -80,3 +80,20 @@ def test_config_validation():
         PolicyConfig(memory="reactive", d_h=256)
     with pytest.raises(ValueError, match=r"TrainConfig.mode: unknown 'tbptt'"):
         TrainConfig(mode="tbptt")
+
+
+def test_run_refuses_a_checkpoint_of_another_budget(demos, tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from tfp_bench.checkpoint import default_path
+    from tfp_bench.cli import app
+
+    monkeypatch.chdir(tmp_path)
+    train(demos, "tfp", default_path("tfp", "TFP/ObjectSwap-v0", "state"),
+          TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
+    r = CliRunner().invoke(app, ["run", "--agent", "tfp", "--budget", "large", "--episodes", "1",
+                                 "--leaderboard-dir", str(tmp_path / "lb")])
+    assert r.exit_code == 2, r.output
+    flat = " ".join(r.output.split())
+    assert "was trained for 2 steps on dataset" in flat and "not with budget 'large' (300 demos, 40000 steps)" in flat
+    assert not (tmp_path / "runs").exists()  # nothing was evaluated

@@ -59,6 +59,10 @@ def _results_table(doc: dict) -> Table:
     return table
 
 
+def _run_dir(agent: str, env_id: str, track: str, schedule: str) -> Path:
+    return RUNS_DIR / f"{agent.replace(':', '_')}__{env_id.replace('/', '_')}__{track}__{schedule}"
+
+
 def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out, checkpoint=""):
     from tfp_bench.evaluation import EvalConfig, evaluate, load_records
 
@@ -67,7 +71,7 @@ def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers,
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
                          executor=cfg_exec, workers=workers,
                          agent_options={"checkpoint": checkpoint} if checkpoint else {})
-        out = Path(out) if out else RUNS_DIR / f"{agent.replace(':', '_')}__{env_id.replace('/', '_')}__{track}__{schedule}"
+        out = Path(out) if out else _run_dir(agent, env_id, track, schedule)
         already = len(load_records(out))
         with _progress() as prog:
             task = prog.add_task(f"eval {agent} on {env_id}", total=episodes, completed=min(already, episodes),
@@ -161,6 +165,40 @@ def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Pa
     return _train(agent, data, out, steps or b["steps"], mode, seed)
 
 
+def _check_budget(ck_path: Path, env_id: str, track: str, budget: str) -> None:
+    """Fail unless the checkpoint was trained with the budget's steps (and, where the budget's
+    dataset is here, on it)."""
+    import json
+
+    from tfp_bench.checkpoint import load_checkpoint
+
+    if budget not in BUDGETS:
+        _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
+    try:
+        ck = load_checkpoint(ck_path, env_id=env_id, track=track)
+    except ValueError as exc:
+        _fail(str(exc))
+    b, steps = BUDGETS[budget], int(ck["train_config"]["steps"])
+    meta_path = _dataset_dir(env_id, track, "adaptive", b["demos"]) / "meta.json"
+    data_sha = json.loads(meta_path.read_text())["sha256"] if meta_path.exists() else ck["dataset_sha256"]
+    if steps != b["steps"] or ck["dataset_sha256"] != data_sha:
+        _fail(f"{ck_path} was trained for {steps} steps on dataset {ck['dataset_sha256'][:12]}, not with budget "
+              f"{budget!r} ({b['demos']} demos, {b['steps']} steps); delete it to retrain, or train elsewhere "
+              "with `tfp-bench train --budget ... --out PATH` and evaluate with `tfp-bench eval --checkpoint PATH`")
+
+
+def _set_aside(run_dir: Path) -> None:
+    """Rename an existing run folder (episodes of an older checkpoint) so nothing is lost or mixed."""
+    if not run_dir.exists():
+        return
+    n = 1
+    while run_dir.with_name(f"{run_dir.name}.prev{n}").exists():
+        n += 1
+    dest = run_dir.with_name(f"{run_dir.name}.prev{n}")
+    run_dir.rename(dest)
+    console.print(f"earlier episodes of this agent (another checkpoint) moved to {dest}")
+
+
 @app.command("train")
 def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LEARNED)}"),
            env_id: str = EnvOpt, track: str = TrackOpt,
@@ -183,14 +221,20 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         env_id: str = EnvOpt, track: str = TrackOpt,
         episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
         schedule: str = SchedOpt, workers: int = typer.Option(2, min=1, help="worker processes"),
-        budget: str = typer.Option("quick", help=f"training budget for learned agents: {BUDGET_HELP}"),
+        budget: str = typer.Option("", help=f"training budget for learned agents (default quick): {BUDGET_HELP}; "
+                                   "given explicitly, an existing checkpoint must have been trained with it"),
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
     """Collect demos and train if needed (learned agents), evaluate, write results, update the leaderboard."""
     from tfp_bench.checkpoint import default_path
     from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
 
-    if agent in LEARNED and not default_path(agent, env_id, track).exists():
-        _train_with_budget(agent, env_id, track, budget, default_path(agent, env_id, track))
+    if agent in LEARNED:
+        ck_path = default_path(agent, env_id, track)
+        if not ck_path.exists():
+            _train_with_budget(agent, env_id, track, budget or "quick", ck_path)
+            _set_aside(_run_dir(agent, env_id, track, schedule))  # its episodes came from another checkpoint
+        elif budget:
+            _check_budget(ck_path, env_id, track, budget)
     doc, out = _evaluate(env_id, agent, track, episodes, schedule, 10, 3, workers, "")
     root = Path(leaderboard_dir) if leaderboard_dir else DEFAULT_DIR
     try:

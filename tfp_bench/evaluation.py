@@ -4,6 +4,8 @@ finishes, resumable after a kill (finished seeds are skipped, none repeated or l
 
 Run folder layout::
 
+    <out>/run.json               what is evaluated (env, track, agent, its config hash and
+                                 checkpoint sha256, executor): a resumed run must match it
     <out>/episodes/<seed>.json   one record per finished episode
     <out>/results.json           the assembled results (written last)
 """
@@ -21,7 +23,7 @@ from typing import Any
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.io import write_json_atomic
 from tfp_bench.protocol import test_seeds
-from tfp_bench.results import EPISODE_FIELDS, build_results, code_version
+from tfp_bench.results import EPISODE_FIELDS, build_results, code_version, config_hash, file_sha256
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,38 @@ def load_records(out: Path) -> dict[int, dict[str, Any]]:
     return records
 
 
+def run_identity(cfg: EvalConfig, agent: Any) -> dict[str, Any]:
+    """What makes two runs' episodes interchangeable: env, track, agent name, agent config
+    hash, checkpoint sha256 and executor settings (not the episode count)."""
+    return json.loads(json.dumps({  # as it reads back from run.json
+        "env_id": cfg.env_id, "track": cfg.track, "agent": cfg.agent, "agent_config_hash": config_hash(agent.config()),
+        "checkpoint_sha256": file_sha256(agent.checkpoint_path()), "executor": cfg.executor.to_dict()}))
+
+
+def check_run_folder(out: Path, identity: dict[str, Any], n_records: int) -> None:
+    """Refuse to resume a run folder whose episodes came from a different run; write the
+    identity of a new one."""
+    path = out / "run.json"
+    if path.exists():
+        try:
+            stored = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"run folder {out}: cannot read {path.name} ({exc}); delete the folder or pick "
+                             "another --out") from exc
+        diff = sorted(k for k in set(stored) | set(identity) if stored.get(k) != identity.get(k))
+        if diff:
+            parts = [f"{k}: folder has {stored.get(k)!r}, this run has {identity.get(k)!r}"
+                     for k in diff if k != "executor"] + (["executor settings differ"] if "executor" in diff else [])
+            detail = "; ".join(parts)
+            raise ValueError(f"run folder {out} holds {n_records} episode(s) of a different run ({detail}); "
+                             "evaluate into another --out, or delete the folder to start over")
+        return
+    if n_records:
+        raise ValueError(f"run folder {out} holds {n_records} episode(s) but no {path.name}, so they cannot be "
+                         "checked against this run; evaluate into another --out, or delete the folder")
+    write_json_atomic(path, identity)
+
+
 def evaluate(cfg: EvalConfig, out: str | Path,
              on_episode: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Run (or resume) an evaluation into folder ``out``; return the results document."""
@@ -95,6 +129,11 @@ def evaluate(cfg: EvalConfig, out: str | Path,
     done = load_records(out)
     todo = [s for s in seeds if s not in done]
     probe = Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options)
+    try:
+        check_run_folder(out, run_identity(cfg, probe.agent), len(done))
+    except ValueError:
+        probe.close()
+        raise
 
     def finish(rec: dict[str, Any]) -> None:
         write_json_atomic(out / "episodes" / f"{rec['seed']}.json", rec)
