@@ -129,7 +129,7 @@ class MemoryPolicy(nn.Module):
     def action_reference(self, obs: torch.Tensor) -> torch.Tensor:
         """(B, 1, Da) offset the chunk is predicted relative to: the current arm joints
         (raw, unnormalised state) when ``relative_actions``, else zero."""
-        ref = torch.zeros(obs.shape[0], 1, self.cfg.action_dim)
+        ref = torch.zeros(obs.shape[0], 1, self.cfg.action_dim, device=obs.device)
         if self.cfg.relative_actions:
             ref[:, 0, : self.cfg.arm_dims] = obs[:, : self.cfg.arm_dims]
         return ref
@@ -142,12 +142,14 @@ class MemoryPolicy(nn.Module):
     def flow_loss(self, x: torch.Tensor, h: torch.Tensor, chunk: torch.Tensor, generator: torch.Generator,
                   weight: torch.Tensor | None = None, ref: torch.Tensor | None = None) -> torch.Tensor:
         """Mean flow-matching loss over chunks (B, H, Da) given x (B, Dx), h (B, Dh) and the
-        action reference (B, 1, Da) from :meth:`action_reference`."""
+        action reference (B, 1, Da) from :meth:`action_reference`. Noise and flow times are
+        drawn on the CPU ``generator`` whatever the model's device, so a seed gives the same
+        random streams on CPU and GPU."""
         if ref is not None:
             chunk = chunk - ref
         a1 = ((chunk - self.act_mean) / self.act_std).flatten(1)
-        a0 = torch.randn(a1.shape, generator=generator)
-        tau = torch.rand(a1.shape[0], generator=generator)
+        a0 = torch.randn(a1.shape, generator=generator).to(a1.device)
+        tau = torch.rand(a1.shape[0], generator=generator).to(a1.device)
         a_tau = (1 - tau[:, None]) * a0 + tau[:, None] * a1
         err = ((self.decoder(a_tau, tau, x, h) - (a1 - a0)) ** 2).mean(-1)
         if weight is None:
@@ -161,10 +163,10 @@ class MemoryPolicy(nn.Module):
         ``noise_scale``; 0 integrates from the noise mean, a deterministic chunk), plus the
         action reference (B, 1, Da) when given."""
         cfg = self.cfg
-        a = noise_scale * torch.randn(x.shape[0], cfg.horizon * cfg.action_dim, generator=generator)
+        a = noise_scale * torch.randn(x.shape[0], cfg.horizon * cfg.action_dim, generator=generator).to(x.device)
         n = cfg.euler_steps
         for i in range(n):
-            tau = torch.full((x.shape[0],), i / n)
+            tau = torch.full((x.shape[0],), i / n, device=x.device)
             a = a + self.decoder(a, tau, x, h) / n
         out = a.view(-1, cfg.horizon, cfg.action_dim) * self.act_std + self.act_mean
         return out if ref is None else out + ref

@@ -97,3 +97,27 @@ def test_run_refuses_a_checkpoint_of_another_budget(demos, tmp_path, monkeypatch
     flat = " ".join(r.output.split())
     assert "was trained for 2 steps on dataset" in flat and "not with budget 'large' (300 demos, 40000 steps)" in flat
     assert not (tmp_path / "runs").exists()  # nothing was evaluated
+
+
+def test_training_device_is_checked_and_recorded(demos, tmp_path):
+    from typer.testing import CliRunner
+
+    from tfp_bench.cli import app
+    from tfp_bench.training import resolve_device
+
+    with pytest.raises(ValueError, match=r"unknown device 'tpu'; expected auto, cpu, cuda or cuda:N"):
+        resolve_device("tpu")
+    r = CliRunner().invoke(app, ["train", "--agent", "tfp", "--device", "tpu", "--out", str(tmp_path / "x.pt")])
+    assert r.exit_code == 2 and "unknown device 'tpu'" in r.output and not (tmp_path / "x.pt").exists()
+    cfg = TrainConfig(steps=3, batch_episodes=2, unroll=2, seed=1)
+    cpu = load_checkpoint(train(demos, "tfp", tmp_path / "cpu.pt", cfg, policy_overrides=TINY, device="cpu"))
+    assert cpu["device"] == "cpu"
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match=r"requested, but this torch .* sees no CUDA device"):
+            resolve_device("cuda")
+        assert resolve_device("auto").type == "cpu"
+        return
+    gpu = load_checkpoint(train(demos, "tfp", tmp_path / "gpu.pt", cfg, policy_overrides=TINY, device="cuda"))
+    assert gpu["device"].startswith("cuda") and all(v.device.type == "cpu" for v in gpu["state_dict"].values())
+    for k, v in cpu["state_dict"].items():  # same random streams: only float rounding differs
+        assert torch.allclose(v, gpu["state_dict"][k], atol=1e-4), k

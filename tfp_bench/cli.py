@@ -92,6 +92,7 @@ def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers,
 
 EnvOpt = typer.Option(DEFAULT_ENV, "--env", help="environment id (see `tfp-bench list`)")
 TrackOpt = typer.Option("state", "--track", help="obs mode: state | rgb | state+rgb")
+DeviceOpt = typer.Option("auto", "--device", help="training device: auto (CUDA when present) | cpu | cuda | cuda:N")
 SchedOpt = typer.Option("adaptive", "--schedule", help="executor schedule: full | adaptive | random | jitter")
 
 
@@ -128,14 +129,14 @@ def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) 
     return meta
 
 
-def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: int) -> Path:
+def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: int, device: str = "auto") -> Path:
     from tfp_bench.training import TrainConfig, train
 
     try:
         cfg = TrainConfig(steps=steps, mode=mode, seed=seed, log_every=max(1, min(100, steps // 20)))
         with _progress() as prog:
             task = prog.add_task(f"train {agent} ({mode})", total=steps, status="")
-            path = train(dataset, agent, out, cfg, on_log=lambda e: prog.update(
+            path = train(dataset, agent, out, cfg, device=device, on_log=lambda e: prog.update(
                 task, completed=e["step"], status=f"loss {e['loss']:.4f}  {e['chunks_per_s']:.0f} chunks/s"))
     except ValueError as exc:
         _fail(str(exc))
@@ -154,7 +155,7 @@ LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
 
 
 def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Path, steps: int = 0,
-                       mode: str = "eatb", seed: int = 0) -> Path:
+                       mode: str = "eatb", seed: int = 0, device: str = "auto") -> Path:
     """Collect the budget's demos if they are missing, then train ``agent`` into ``out``."""
     if budget not in BUDGETS:
         _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
@@ -162,7 +163,16 @@ def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Pa
     data = _dataset_dir(env_id, track, "adaptive", b["demos"])
     if not (data / "meta.json").exists():
         _collect(env_id, b["demos"], track, "adaptive", data)
-    return _train(agent, data, out, steps or b["steps"], mode, seed)
+    return _train(agent, data, out, steps or b["steps"], mode, seed, device)
+
+
+def _check_device(device: str) -> None:
+    from tfp_bench.training import resolve_device
+
+    try:
+        resolve_device(device)
+    except ValueError as exc:
+        _fail(str(exc))
 
 
 def _check_budget(ck_path: Path, env_id: str, track: str, budget: str) -> None:
@@ -206,14 +216,16 @@ def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LE
            steps: int = typer.Option(0, min=0, help="override the budget's optimiser steps"),
            mode: str = typer.Option("eatb", help="eatb | shuffled | full-episode"),
            seed: int = typer.Option(0, help="training seed"),
+           device: str = DeviceOpt,
            out: str = typer.Option("", help="checkpoint path (default checkpoints/<env>__<track>__<agent>.pt)")) -> None:
     """Train a memory agent by imitation on the scripted expert's demos (collected if missing)."""
     from tfp_bench.checkpoint import default_path
 
     if agent not in LEARNED:
         _fail(f"unknown agent {agent!r} for training; valid: {', '.join(LEARNED)}")
+    _check_device(device)
     _train_with_budget(agent, env_id, track, budget, Path(out) if out else default_path(agent, env_id, track),
-                       steps, mode, seed)
+                       steps, mode, seed, device)
 
 
 @app.command("run")
@@ -223,15 +235,17 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         schedule: str = SchedOpt, workers: int = typer.Option(2, min=1, help="worker processes"),
         budget: str = typer.Option("", help=f"training budget for learned agents (default quick): {BUDGET_HELP}; "
                                    "given explicitly, an existing checkpoint must have been trained with it"),
+        device: str = DeviceOpt,
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
     """Collect demos and train if needed (learned agents), evaluate, write results, update the leaderboard."""
     from tfp_bench.checkpoint import default_path
     from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
 
     if agent in LEARNED:
+        _check_device(device)
         ck_path = default_path(agent, env_id, track)
         if not ck_path.exists():
-            _train_with_budget(agent, env_id, track, budget or "quick", ck_path)
+            _train_with_budget(agent, env_id, track, budget or "quick", ck_path, device=device)
             _set_aside(_run_dir(agent, env_id, track, schedule))  # its episodes came from another checkpoint
         elif budget:
             _check_budget(ck_path, env_id, track, budget)

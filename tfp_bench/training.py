@@ -9,7 +9,11 @@ Modes (``TrainConfig.mode``):
   - ``shuffled``: B*K independent chunks, each from a zero state (no memory continuity).
   - ``full-episode``: whole episodes from a zero state with backpropagation through all
     their queries (about B*K chunks per step).
-Seeded and deterministic on CPU (one ``torch.Generator`` drives sampling and noise).
+Seeded and deterministic on CPU (one CPU ``torch.Generator`` drives sampling and noise).
+The model trains on ``device`` (``auto``: CUDA when present); the data stays on the CPU
+and each step's rows are moved over, so the random streams do not depend on the device
+(GPU arithmetic is not bit-identical to CPU arithmetic, and the checkpoint records which
+device trained it).
 """
 
 from __future__ import annotations
@@ -96,6 +100,22 @@ class Demos:
         return [img[idx].permute(0, 3, 1, 2).float() / 255.0 for img in self.images]
 
 
+def resolve_device(name: str = "auto") -> torch.device:
+    """``auto`` (CUDA when available, else CPU), ``cpu``, ``cuda`` or ``cuda:N``."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cpu":
+        return torch.device("cpu")
+    if name == "cuda" or (name.startswith("cuda:") and name[5:].isdigit()):
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {name!r} requested, but this torch ({torch.__version__}) sees no CUDA device; "
+                             "use --device cpu or auto")
+        if name != "cuda" and int(name[5:]) >= torch.cuda.device_count():
+            raise ValueError(f"device {name!r} requested, but only {torch.cuda.device_count()} CUDA device(s) exist")
+        return torch.device(name)
+    raise ValueError(f"unknown device {name!r}; expected auto, cpu, cuda or cuda:N")
+
+
 def env_policy_defaults(env_id: str, action_dim: int) -> dict[str, Any]:
     """Policy settings a task implies: its action size, and relative chunks only where
     actions are absolute joint targets (``ACTION_KIND``)."""
@@ -140,14 +160,16 @@ class EATBSampler:
 
 def _unroll(policy: MemoryPolicy, demos: Demos, idx: torch.Tensor, valid: torch.Tensor,
             h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Encode rows idx (B, T) and run the memory over T; returns x, h per step, final h."""
+    """Encode rows idx (B, T) and run the memory over T on the policy's device; returns x,
+    h per step, final h."""
+    dev = policy.obs_mean.device
     b, t = idx.shape
     flat = idx.reshape(-1)
-    imgs = demos.images_at(flat) if demos.images else None
-    x = policy.encode(demos.obs[flat], demos.tokens[flat], imgs).view(b, t, -1)
-    h, hs = h0, []
+    imgs = [img.to(dev) for img in demos.images_at(flat)] if demos.images else None
+    x = policy.encode(demos.obs[flat].to(dev), demos.tokens[flat].to(dev), imgs).view(b, t, -1)
+    h, hs, valid = h0.to(dev), [], valid.to(dev)
     for j in range(t):
-        h_new = policy.step_memory(x[:, j], h, demos.dt[idx[:, j]], demos.is_init[idx[:, j]])
+        h_new = policy.step_memory(x[:, j], h, demos.dt[idx[:, j]].to(dev), demos.is_init[idx[:, j]].to(dev))
         h = torch.where(valid[:, j:j + 1], h_new, h)
         hs.append(h)
     return x, torch.stack(hs, 1), h
@@ -155,8 +177,10 @@ def _unroll(policy: MemoryPolicy, demos: Demos, idx: torch.Tensor, valid: torch.
 
 def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = TrainConfig(),
           policy_overrides: dict[str, Any] | None = None,
-          on_log: Callable[[dict[str, Any]], None] | None = None) -> Path:
-    """Train ``agent`` on a dataset folder; write the checkpoint to ``out``; return its path."""
+          on_log: Callable[[dict[str, Any]], None] | None = None, device: str = "auto") -> Path:
+    """Train ``agent`` on a dataset folder on ``device`` (see ``resolve_device``); write the
+    checkpoint (CPU tensors) to ``out``; return its path."""
+    dev = resolve_device(device)
     demos = Demos(dataset, (policy_overrides or {}).get("max_tokens", config_for(agent).max_tokens))
     pcfg: PolicyConfig = config_for(agent, **{**env_policy_defaults(demos.meta["env_id"], demos.chunk.shape[-1]),
                                              **(policy_overrides or {})})
@@ -167,6 +191,7 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
     torch.manual_seed(cfg.seed)  # parameter init (module constructors draw from the global generator)
     policy = MemoryPolicy(pcfg, demos.obs.shape[1], len(demos.vocab), len(demos.camera_keys))
     _normalise(policy, demos)
+    policy.to(dev)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
@@ -191,15 +216,16 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
             idx = torch.where(valid, demos.starts[eps][:, None] + offs, demos.starts[eps][:, None])
             x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(full_b, pcfg.d_h))
         flat = idx.reshape(-1)
-        loss = policy.flow_loss(x.reshape(flat.shape[0], -1), hs.reshape(flat.shape[0], -1), demos.chunk[flat],
-                                gen, weight=valid.reshape(-1).float(), ref=policy.action_reference(demos.obs[flat]))
+        loss = policy.flow_loss(x.reshape(flat.shape[0], -1), hs.reshape(flat.shape[0], -1), demos.chunk[flat].to(dev),
+                                gen, weight=valid.reshape(-1).float().to(dev),
+                                ref=policy.action_reference(demos.obs[flat]).to(dev))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
         opt.step()
         sched.step()
         if cfg.mode == "eatb":
-            sampler.advance(h_final)
+            sampler.advance(h_final.cpu())
         running.append(loss.item())
         seen += int(valid.sum())
         if step % cfg.log_every == 0 or step == cfg.steps:
@@ -212,7 +238,8 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
     return save_checkpoint(out, {
         "agent": agent, "policy_config": pcfg.to_dict(), "env_id": demos.meta["env_id"],
         "track": demos.meta["track"], "state_keys": demos.state_keys, "camera_keys": demos.camera_keys,
-        "obs_dim": int(demos.obs.shape[1]), "vocab": demos.vocab, "state_dict": policy.state_dict(),
+        "obs_dim": int(demos.obs.shape[1]), "vocab": demos.vocab,
+        "state_dict": {k: v.cpu() for k, v in policy.state_dict().items()}, "device": str(dev),
         "dataset_sha256": demos.meta["sha256"], "train_config": asdict(cfg), "log": log})
 
 
