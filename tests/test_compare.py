@@ -18,8 +18,30 @@ def _doc(agent, successes, n=100, env="TFP/ShellGameTouch-v0", tag="Target"):
 
 def test_rows_intervals_and_differences():
     table = comparison_table([_doc("tfp", 92), _doc("reactive", 40)]).splitlines()
-    assert table[2].startswith("| tfp | 92/100 | [85.0, 95.9] | +52.0 [+41.0, +63.0] | Target 8 | 0.400 | `abababababab` |")
-    assert table[3].startswith("| reactive | 40/100 | [30.9, 49.8] | - | Target 60 |")
+    # seeds 0-39 solved by both, 40-91 only by tfp: 52 discordant pairs, all one way
+    assert table[2].startswith("| tfp | 92/100 | [85.0, 95.9] | +52.0 [+41.0, +63.0] | 52/0, p=4.4e-16 | Target 8 | "
+                               "0.400 | `abababababab` |")
+    assert table[3].startswith("| reactive | 40/100 | [30.9, 49.8] | - | - | Target 60 |")
+
+
+def test_paired_column_needs_the_same_seeds():
+    other = _doc("gru", 50)
+    for e in other["episodes"]:
+        e["seed"] += 1000
+    assert "| gru | 50/100 | [40.4, 59.6] | +10.0 [-3.7, +23.7] | - |" in comparison_table([other, _doc("reactive", 40)])
+
+
+def test_paired_statistics():
+    from tfp_bench.stats import mcnemar_exact, paired_difference_interval
+
+    assert mcnemar_exact(0, 0) == 1.0 and mcnemar_exact(3, 3) == 1.0
+    assert abs(mcnemar_exact(10, 2) - 158 / 4096) < 1e-12  # 2 * (C(12,0) + C(12,1) + C(12,2)) / 2^12
+    assert mcnemar_exact(2, 10) == mcnemar_exact(10, 2)
+    assert paired_difference_interval(10, 2, 100).as_percent() == (8.0, 1.4, 14.6)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        mcnemar_exact(-1, 2)
+    with pytest.raises(ValueError, match="b \\+ c <= n"):
+        paired_difference_interval(60, 50, 100)
 
 
 def test_errors_name_the_problem(tmp_path):

@@ -1,6 +1,8 @@
 """A comparison table of results files against a baseline agent: success with its Wilson
 95% interval, the Wald interval of the difference to the baseline (the paper's
-statistic), failure tags, mean query interval and the checkpoint's hash."""
+statistic), the paired view where both ran the same seeds (seeds only this agent solved /
+only the baseline solved, exact McNemar p), failure tags, mean query interval and the
+checkpoint's hash."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from tfp_bench.stats import difference_interval, wilson_interval
+from tfp_bench.stats import difference_interval, mcnemar_exact, wilson_interval
 
 
 def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
@@ -22,6 +24,17 @@ def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
     return docs
 
 
+def _paired(doc: dict[str, Any], base: dict[str, Any]) -> str:
+    """"b/c, p=..." over the seeds both ran, or "-" when their seed sets differ."""
+    mine = {e["seed"]: bool(e["success"]) for e in doc["episodes"]}
+    theirs = {e["seed"]: bool(e["success"]) for e in base["episodes"]}
+    if set(mine) != set(theirs):
+        return "-"
+    b = sum(mine[k] and not theirs[k] for k in mine)
+    c = sum(theirs[k] and not mine[k] for k in mine)
+    return f"{b}/{c}, p={mcnemar_exact(b, c):.2g}"
+
+
 def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
     """Markdown table, one row per results file, in the order given."""
     envs = {d["env"]["id"] for d in docs}
@@ -30,8 +43,8 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
     base = [d for d in docs if d["agent"]["name"] == baseline]
     if len(base) > 1:
         raise ValueError(f"{len(base)} results files for the baseline {baseline!r}; pass one")
-    lines = [f"| agent | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | failure tags | "
-             "mean dt (s) | checkpoint sha256 |", "|---|---|---|---|---|---|---|"]
+    lines = [f"| agent | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | paired vs {baseline} | "
+             "failure tags | mean dt (s) | checkpoint sha256 |", "|---|---|---|---|---|---|---|---|"]
     for d in docs:
         s, n = d["summary"]["successes"], d["summary"]["episodes"]
         w = wilson_interval(s, n).as_percent()
@@ -39,12 +52,13 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
             b = base[0]["summary"]
             diff = difference_interval(s, n, b["successes"], b["episodes"]).as_percent()
             vs = f"{diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}]"
+            paired = _paired(d, base[0])
         else:
-            vs = "-"
+            vs = paired = "-"
         tags = Counter(e["failure_tag"] for e in d["episodes"] if not e["success"] and e.get("failure_tag"))
         tag_text = ", ".join(f"{k} {v}" for k, v in tags.most_common()) or "-"
         dt = sum(e["dt_mean"] for e in d["episodes"]) / max(len(d["episodes"]), 1)
         sha = d["agent"].get("checkpoint_sha256") or "-"
-        lines.append(f"| {d['agent']['name']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | {vs} | {tag_text} | "
+        lines.append(f"| {d['agent']['name']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | {vs} | {paired} | {tag_text} | "
                      f"{dt:.3f} | {'`' + sha[:12] + '`' if sha != '-' else '-'} |")
     return "\n".join(lines)

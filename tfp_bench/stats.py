@@ -1,7 +1,9 @@
 """Binomial statistics for success rates, as the paper reports them.
 
 Wilson score interval for one success rate; Wald interval for the difference of two
-independent proportions (the paper's "+4.6 pp [+1.8, +7.4]" for 485/500 vs 462/500).
+independent proportions (the paper's "+4.6 pp [+1.8, +7.4]" for 485/500 vs 462/500); and,
+for two agents run on the same seeds, the paired (discordant-pair) view: the exact
+McNemar test and the Wald interval of the paired difference.
 """
 
 from __future__ import annotations
@@ -59,4 +61,36 @@ def difference_interval(s1: int, n1: int, s2: int, n2: int, z: float = Z95) -> I
     p1, p2 = s1 / n1, s2 / n2
     se = math.sqrt(p1 * (1 - p1) / n1 + p2 * (1 - p2) / n2)
     d = p1 - p2
+    return Interval(d, d - z * se, d + z * se)
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant pairs of a paired comparison:
+    ``b`` seeds only the first agent solved, ``c`` only the second (a binomial test of b
+    out of b + c at 1/2).
+
+    >>> round(mcnemar_exact(10, 2), 4)
+    0.0386
+    """
+    for v, name in ((b, "b"), (c, "c")):
+        if isinstance(v, bool) or int(v) != v or v < 0:
+            raise ValueError(f"{name} must be a non-negative integer count of discordant seeds, got {v!r}")
+    n = int(b) + int(c)
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(b, c) + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
+
+
+def paired_difference_interval(b: int, c: int, n: int, z: float = Z95) -> Interval:
+    """Wald interval of p1 - p2 for two agents on the same ``n`` seeds, from the discordant
+    counts (``b`` only the first succeeded, ``c`` only the second).
+
+    >>> paired_difference_interval(10, 2, 100).as_percent()
+    (8.0, 1.4, 14.6)
+    """
+    if isinstance(n, bool) or int(n) != n or n < 1 or not (0 <= b and 0 <= c and b + c <= n):
+        raise ValueError(f"need n >= 1 seeds and 0 <= b, c with b + c <= n, got b={b}, c={c}, n={n}")
+    d = (b - c) / n
+    se = math.sqrt(max(b + c - (b - c) ** 2 / n, 0.0)) / n
     return Interval(d, d - z * se, d + z * se)
