@@ -91,14 +91,20 @@ class FlowDecoder(nn.Module):
         self.blocks = nn.ModuleList([AdaLNBlock(w) for _ in range(cfg.dec_blocks)])
         self.out = nn.Sequential(nn.LayerNorm(w), nn.Linear(w, cfg.horizon * cfg.action_dim))
 
-    def conditioning(self, tau: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    def belief_term(self, h: torch.Tensor) -> torch.Tensor | None:
+        """m = W_m h + b_m (B, width), or None without memory."""
+        return None if self.belief is None else self.belief(h)
+
+    def conditioning(self, tau: torch.Tensor, h: torch.Tensor, m: torch.Tensor | None = None) -> torch.Tensor:
+        """c = z_tau + m (B, width); ``m`` from :meth:`belief_term` when already computed."""
         c = self.time(timestep_embedding(tau, self.cfg.dec_width))
         if self.belief is not None:
-            c = c + self.belief(h)
+            c = c + (self.belief(h) if m is None else m)
         return c
 
-    def forward(self, a_tau: torch.Tensor, tau: torch.Tensor, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-        c = self.conditioning(tau, h)
+    def forward(self, a_tau: torch.Tensor, tau: torch.Tensor, x: torch.Tensor, h: torch.Tensor,
+                m: torch.Tensor | None = None) -> torch.Tensor:
+        c = self.conditioning(tau, h, m)
         z = self.inp(torch.cat([a_tau, x], -1))
         for blk in self.blocks:
             z = blk(z, c)
@@ -165,8 +171,9 @@ class MemoryPolicy(nn.Module):
         cfg = self.cfg
         a = noise_scale * torch.randn(x.shape[0], cfg.horizon * cfg.action_dim, generator=generator).to(x.device)
         n = cfg.euler_steps
+        m = self.decoder.belief_term(h)  # the belief's projection is the same at every Euler step
         for i in range(n):
             tau = torch.full((x.shape[0],), i / n, device=x.device)
-            a = a + self.decoder(a, tau, x, h) / n
+            a = a + self.decoder(a, tau, x, h, m) / n
         out = a.view(-1, cfg.horizon, cfg.action_dim) * self.act_std + self.act_mean
         return out if ref is None else out + ref
