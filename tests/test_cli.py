@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from tfp_bench.cli import app
@@ -58,3 +59,16 @@ def test_a_stale_run_folder_is_set_aside_not_lost(tmp_path):
         _set_aside(run)
         assert not run.exists() and (tmp_path / f"{run.name}.prev{n}" / "episodes" / "1000000.json").read_text() == str(n)
     _set_aside(run)  # nothing there: nothing to do
+
+
+def test_budget_mismatch_names_steps_and_dataset():
+    from tfp_bench.budgets import budget_mismatch, get_budget
+
+    ck = {"train_config": {"steps": 40000}, "dataset_sha256": "1c53506d7a29" + "0" * 52}
+    assert budget_mismatch(ck, "large", None) is None
+    assert budget_mismatch(ck, "large", ck["dataset_sha256"]) is None
+    assert "on dataset 1c53506d7a29, not with budget 'large'" in budget_mismatch(ck, "large", "ff" * 32)
+    assert budget_mismatch(ck, "full", None).startswith("was trained for 40000 steps")
+    assert get_budget("large").describe() == "300 demos, 40000 steps"
+    with pytest.raises(ValueError, match="unknown budget 'huge'; valid: quick, full, large"):
+        get_budget("huge")

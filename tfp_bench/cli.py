@@ -15,6 +15,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from tfp_bench.budgets import BUDGET_HELP, budget_mismatch, get_budget
+
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="tfp-bench: memory-dependent manipulation benchmarks.")
 console = Console()
@@ -144,26 +146,20 @@ def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: in
     return path
 
 
-# quick: the default `run` (about 10 minutes of training on two cores; enough for
-# ShellGameTouch, not for the A1 tasks); full: the first A1 ablation of
-# leaderboards/README.md; large: the A1 budget at which manipulation is learned (about an
-# hour of one CPU core per agent).
-BUDGETS = {"quick": {"demos": 100, "steps": 6000}, "full": {"demos": 100, "steps": 20000},
-           "large": {"demos": 300, "steps": 40000}}
-BUDGET_HELP = " | ".join(f"{k} ({v['demos']} demos, {v['steps']} steps)" for k, v in BUDGETS.items())
 LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
 
 
 def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Path, steps: int = 0,
                        mode: str = "eatb", seed: int = 0, device: str = "auto") -> Path:
     """Collect the budget's demos if they are missing, then train ``agent`` into ``out``."""
-    if budget not in BUDGETS:
-        _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
-    b = BUDGETS[budget]
-    data = _dataset_dir(env_id, track, "adaptive", b["demos"])
+    try:
+        b = get_budget(budget)
+    except ValueError as exc:
+        _fail(str(exc))
+    data = _dataset_dir(env_id, track, "adaptive", b.demos)
     if not (data / "meta.json").exists():
-        _collect(env_id, b["demos"], track, "adaptive", data)
-    return _train(agent, data, out, steps or b["steps"], mode, seed, device)
+        _collect(env_id, b.demos, track, "adaptive", data)
+    return _train(agent, data, out, steps or b.steps, mode, seed, device)
 
 
 def _check_device(device: str) -> None:
@@ -176,25 +172,18 @@ def _check_device(device: str) -> None:
 
 
 def _check_budget(ck_path: Path, env_id: str, track: str, budget: str) -> None:
-    """Fail unless the checkpoint was trained with the budget's steps (and, where the budget's
-    dataset is here, on it)."""
-    import json
-
+    """Fail unless the checkpoint was trained with the budget (see ``budget_mismatch``)."""
     from tfp_bench.checkpoint import load_checkpoint
 
-    if budget not in BUDGETS:
-        _fail(f"unknown budget {budget!r}; valid: {', '.join(BUDGETS)}")
     try:
+        meta = _dataset_dir(env_id, track, "adaptive", get_budget(budget).demos) / "meta.json"
         ck = load_checkpoint(ck_path, env_id=env_id, track=track)
+        why = budget_mismatch(ck, budget, json.loads(meta.read_text())["sha256"] if meta.exists() else None)
     except ValueError as exc:
         _fail(str(exc))
-    b, steps = BUDGETS[budget], int(ck["train_config"]["steps"])
-    meta_path = _dataset_dir(env_id, track, "adaptive", b["demos"]) / "meta.json"
-    data_sha = json.loads(meta_path.read_text())["sha256"] if meta_path.exists() else ck["dataset_sha256"]
-    if steps != b["steps"] or ck["dataset_sha256"] != data_sha:
-        _fail(f"{ck_path} was trained for {steps} steps on dataset {ck['dataset_sha256'][:12]}, not with budget "
-              f"{budget!r} ({b['demos']} demos, {b['steps']} steps); delete it to retrain, or train elsewhere "
-              "with `tfp-bench train --budget ... --out PATH` and evaluate with `tfp-bench eval --checkpoint PATH`")
+    if why:
+        _fail(f"{ck_path} {why}; delete it to retrain, or train elsewhere with `tfp-bench train --budget ... "
+              "--out PATH` and evaluate with `tfp-bench eval --checkpoint PATH`")
 
 
 def _set_aside(run_dir: Path) -> None:
