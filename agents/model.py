@@ -95,16 +95,15 @@ class FlowDecoder(nn.Module):
         """m = W_m h + b_m (B, width), or None without memory."""
         return None if self.belief is None else self.belief(h)
 
-    def conditioning(self, tau: torch.Tensor, h: torch.Tensor, m: torch.Tensor | None = None) -> torch.Tensor:
-        """c = z_tau + m (B, width); ``m`` from :meth:`belief_term` when already computed."""
+    def conditioning(self, tau: torch.Tensor, m: torch.Tensor | None) -> torch.Tensor:
+        """c = z_tau + m (B, width), ``m`` from :meth:`belief_term`."""
         c = self.time(timestep_embedding(tau, self.cfg.dec_width))
-        if self.belief is not None:
-            c = c + (self.belief(h) if m is None else m)
-        return c
+        return c if m is None else c + m
 
-    def forward(self, a_tau: torch.Tensor, tau: torch.Tensor, x: torch.Tensor, h: torch.Tensor,
-                m: torch.Tensor | None = None) -> torch.Tensor:
-        c = self.conditioning(tau, h, m)
+    def forward(self, a_tau: torch.Tensor, tau: torch.Tensor, x: torch.Tensor, m: torch.Tensor | None) -> torch.Tensor:
+        """Velocity for noisy chunks a_tau (B, H * Da) at flow times tau (B,), given x (B, Dx)
+        and the belief term m = :meth:`belief_term` (h) (computed once per query by callers)."""
+        c = self.conditioning(tau, m)
         z = self.inp(torch.cat([a_tau, x], -1))
         for blk in self.blocks:
             z = blk(z, c)
@@ -157,7 +156,7 @@ class MemoryPolicy(nn.Module):
         a0 = torch.randn(a1.shape, generator=generator).to(a1.device)
         tau = torch.rand(a1.shape[0], generator=generator).to(a1.device)
         a_tau = (1 - tau[:, None]) * a0 + tau[:, None] * a1
-        err = ((self.decoder(a_tau, tau, x, h) - (a1 - a0)) ** 2).mean(-1)
+        err = ((self.decoder(a_tau, tau, x, self.decoder.belief_term(h)) - (a1 - a0)) ** 2).mean(-1)
         if weight is None:
             return err.mean()
         return (err * weight).sum() / weight.sum().clamp(min=1.0)
@@ -174,6 +173,6 @@ class MemoryPolicy(nn.Module):
         m = self.decoder.belief_term(h)  # the belief's projection is the same at every Euler step
         for i in range(n):
             tau = torch.full((x.shape[0],), i / n, device=x.device)
-            a = a + self.decoder(a, tau, x, h, m) / n
+            a = a + self.decoder(a, tau, x, m) / n
         out = a.view(-1, cfg.horizon, cfg.action_dim) * self.act_std + self.act_mean
         return out if ref is None else out + ref
