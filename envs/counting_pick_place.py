@@ -12,10 +12,13 @@ BLOCK_HALF = 0.0175
 MAX_BLOCKS = 6
 TARGET_COUNTS: tuple[int, ...] = (1, 2, 3)
 NUMBER_WORDS = {1: "one block", 2: "two blocks", 3: "three blocks"}
-SLOT_GRID: tuple[tuple[float, float], ...] = tuple(
-    (x, y) for x in (0.30, 0.40) for y in (0.04, 0.13, 0.22))
-SLOT_JITTER = 0.01
-YAW_JITTER = 0.35
+# The supply is one row along +x, packed from a fixed anchor: block j of M stands at
+# ROW_START + j * ROW_PITCH. The expert always takes the row's far (free) end, so after k
+# drops the row is exactly a fresh row of M - k blocks: the layout says nothing about k.
+ROW_START = (0.25, 0.12)      # (x, y) of block 0, nearest the robot
+ROW_PITCH = 0.05              # m between neighbouring block centres along x
+ROW_JITTER = (0.003, 0.01)    # uniform +- (x, y) per block
+YAW_JITTER = 0.3
 BIN_NOMINAL = (0.37, -0.22)
 BIN_JITTER = 0.01
 BIN_HALF = (0.10, 0.06)       # interior half-extents (x, y)
@@ -36,9 +39,13 @@ class CountingPickPlaceEnv(A1TaskEnv):
     the episode ends (450 steps = 22.5 s).
 
     **Randomizations:** N uniform in {1, 2, 3}; the supply size M = N + U{1, 2, 3}
-    (so M > N, at most 6); which of six jittered supply slots (+-1 cm) hold the blocks;
-    block yaw (+-0.35 rad); bin position (+-1 cm); the arm's start joints (home +- 0.02
-    rad). Unused blocks are parked out of view and never observed.
+    (so M > N, at most 6), standing in one row along +x packed from a fixed anchor
+    (5 cm pitch, each block jittered +-3 mm along the row and +-1 cm across it); block
+    yaw (+-0.3 rad); bin position (+-1 cm); the arm's start joints (home +- 0.02 rad).
+    Unused blocks are parked out of view and never observed. The expert takes the row's
+    far end each time, so its choice is a function of what is visible (no arbitrary
+    choice among identical blocks for a policy to average over), and after k drops the
+    row looks like a fresh row of M - k blocks.
 
     **Success Conditions** (at the final step): exactly N blocks inside the bin, no block
     held, none knocked off the table, the gripper open and the arm at home and at rest.
@@ -106,8 +113,7 @@ class CountingPickPlaceEnv(A1TaskEnv):
         # Draw everything first, in a fixed order, so options never shift the stream.
         n_target = int(rng.choice(TARGET_COUNTS))
         extra = int(rng.integers(1, 4))
-        slot_order = rng.permutation(len(SLOT_GRID))
-        slot_jitter = rng.uniform(-SLOT_JITTER, SLOT_JITTER, size=(len(SLOT_GRID), 2))
+        row_jitter = rng.uniform(-1.0, 1.0, size=(MAX_BLOCKS, 2)) * np.array(ROW_JITTER)
         yaws = rng.uniform(-YAW_JITTER, YAW_JITTER, size=MAX_BLOCKS)
         bin_xy = np.array(BIN_NOMINAL) + rng.uniform(-BIN_JITTER, BIN_JITTER, size=2)
 
@@ -132,8 +138,7 @@ class CountingPickPlaceEnv(A1TaskEnv):
         for i, block in enumerate(self.blocks):
             gid = self._gid(f"{block}_geom")
             if i < n_supply:
-                s = slot_order[i]
-                xy = np.array(SLOT_GRID[s]) + slot_jitter[s]
+                xy = np.array(ROW_START) + np.array([i * ROW_PITCH, 0.0]) + row_jitter[i]
                 self.set_free_body_pose(block, np.array([xy[0], xy[1], BLOCK_HALF]), yaws[i])
                 self.start_xy[block] = xy
             elif i < n_supply + n_in_bin:  # pre-placed at the far, covered end of the bin
@@ -157,6 +162,13 @@ class CountingPickPlaceEnv(A1TaskEnv):
     def supply_blocks(self) -> list[str]:
         """Active blocks outside the bin (what the agent can see)."""
         return [b for b in self.active if not self.in_bin(b)]
+
+    def next_block(self) -> str:
+        """The block the expert takes next: the visible block farthest along the row (+x)."""
+        blocks = self.supply_blocks()
+        if not blocks:
+            raise ValueError("no block left outside the bin")
+        return max(blocks, key=lambda b: float(self.data.xpos[self._bid(b)][0]))
 
     def _after_step(self) -> None:
         self._events = []

@@ -11,8 +11,8 @@ from .counting_pick_place import CountingPickPlaceEnv
 
 
 class CountingPickPlaceExpert(A1Expert):
-    """Drops N randomly chosen supply blocks through the bin opening one by one, then
-    returns home and holds still."""
+    """Drops N supply blocks through the bin opening one by one, each time the one at the
+    row's far end (``env.next_block``), then returns home and holds still."""
 
     drop_height = 0.10   # TCP above the lid opening when releasing
     drop_jitter = 0.008  # m, uniform, each axis, on the release point
@@ -20,8 +20,7 @@ class CountingPickPlaceExpert(A1Expert):
     def plan(self, env: CountingPickPlaceEnv) -> Iterator[list[np.ndarray]]:
         yield self.pause(self.config.max_start_wait)
         for _ in range(env.n_target):
-            candidates = env.supply_blocks()
-            block = candidates[int(self.rng.integers(len(candidates)))]
+            block = env.next_block()
             pose = env.body_pose(block)
             grasp_yaw = wrap_quarter_turn(yaw_of_quat(pose[3:]))
             yield from self.pick(pose[:3], grasp_yaw)

@@ -132,6 +132,30 @@ def test_counting_blocks_in_bin_are_masked_after_a_drop():
     env.close()
 
 
+@pytest.mark.parametrize("n_supply", [3, 6])
+def test_counting_taking_the_next_block_leaves_a_fresh_smaller_row(n_supply):
+    """The expert's block is the row's far end, and taking it leaves a layout that a fresh
+    episode with one block fewer also has: the supply does not show how many were taken."""
+    from tfp_bench.envs.counting_pick_place import ROW_JITTER, ROW_PITCH, ROW_START
+
+    env = gym.make("TFP/CountingPickPlace-v0").unwrapped
+    obs, _ = env.reset(seed=3, options={"n_target": 2, "n_supply": n_supply})
+    xs = np.sort(obs["objects"][: n_supply, 0])
+    np.testing.assert_allclose(xs, ROW_START[0] + ROW_PITCH * np.arange(n_supply), atol=ROW_JITTER[0] + 1e-3)
+    block = env.next_block()
+    assert env.data.xpos[env._bid(block)][0] == max(env.data.xpos[env._bid(b)][0] for b in env.supply_blocks())
+    env.set_free_body_pose(block, env.drop_point + np.array([0, 0, 0.03]))
+    for _ in range(20):
+        after, _, _, _, info = env.step(np.concatenate([env.home_qpos, [0.0]]))
+    assert info["in_bin"] == 1 and env.next_block() != block
+    fresh, _ = env.reset(seed=3, options={"n_target": 1, "n_supply": n_supply - 1})
+    k = n_supply - 1
+    assert after["objects"][:, 7].sum() == fresh["objects"][:, 7].sum() == k
+    np.testing.assert_allclose(after["objects"][:k, :2], fresh["objects"][:k, :2],
+                               atol=2 * max(ROW_JITTER) + 1e-3)
+    env.close()
+
+
 def test_render_returns_front_camera():
     env = gym.make("TFP/ObjectSwap-v0", render_mode="rgb_array", image_size=(40, 56))
     env.reset(seed=0)

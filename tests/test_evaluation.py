@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
 from tfp_bench.agent import AgentError
@@ -17,6 +18,7 @@ from tfp_bench.evaluation import EvalConfig, evaluate, load_records
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.harness import Session
 from tfp_bench.protocol import test_seeds as eval_seeds, train_seeds
+from tfp_bench.validation import validate_results
 
 
 def _strip(doc):
@@ -94,6 +96,17 @@ def test_oracle_through_the_executor_keeps_the_expert_success(env_id, tmp_path):
     # the adaptive rule cuts chunks at grasps and releases, so intervals are irregular in
     # nearly every episode (a transition that falls on a chunk's last step cuts nothing)
     assert sum(cv > 0 for cv in cvs) >= 90 and sum(cvs) / len(cvs) > 0.05, cvs
+
+
+def test_records_carry_the_final_stage(tmp_path):
+    """Each record keeps the env's privileged progress at the end (blocks in the bin)."""
+    doc = evaluate(EvalConfig(env_id="TFP/CountingPickPlace-v0", agent="oracle", episodes=2, workers=1), tmp_path)
+    env = gym.make("TFP/CountingPickPlace-v0")
+    for rec in doc["episodes"]:
+        _, info = env.reset(seed=rec["seed"])
+        assert rec["success"] and rec["stage"] == info["n_target"]
+    env.close()
+    assert validate_results(doc, min_episodes=2) == []
 
 
 def test_resuming_a_folder_of_another_run_is_refused(tmp_path):

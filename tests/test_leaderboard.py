@@ -76,6 +76,7 @@ def test_training_label_tells_budgets_apart(tmp_path):
     (lambda d: d["executor"].__setitem__("schedule", "often"), "executor.schedule: expected one of full, adaptive"),
     (lambda d: d.pop("episodes"), "episodes: missing"),
     (lambda d: d["episodes"][0].pop("steps"), "episodes[0]: missing steps"),
+    (lambda d: d["episodes"][5].__setitem__("stage", -1), "episodes[5].stage: expected a non-negative integer, got -1"),
 ])
 def test_bad_files_are_rejected_with_field_paths(mutate, expected):
     doc = make_doc()

@@ -132,6 +132,8 @@ class Session:
             **schedule_stats(dts),
             "failure_tag": info.get("failure_tag"),
         }
+        if "stage" in info:  # privileged progress at the end: how far a failed episode got
+            record["stage"] = int(info["stage"])
         return record, rollout
 
     def close(self) -> None:

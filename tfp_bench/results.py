@@ -5,7 +5,9 @@ Schema ``tfp-bench/results`` version 1 (top-level keys):
   ``schema``, ``schema_version``; ``env`` {id, version, max_episode_steps}; ``track``
   (obs mode); ``agent`` {name, config, config_hash, checkpoint_sha256, privileged};
   ``executor`` {schedule, params, control_dt}; ``seeds`` (the episode seeds, in order);
-  ``episodes`` [{seed, success, steps, queries, dt_mean, dt_std, dt_cv, failure_tag}];
+  ``episodes`` [{seed, success, steps, queries, dt_mean, dt_std, dt_cv, failure_tag}
+  and, where the env reports one, ``stage``: the task's privileged progress at the end
+  (ObjectSwap: moves done; CountingPickPlace: blocks in the bin; ShellGameTouch: phase)];
   ``summary`` {episodes, successes, success_rate, wilson95: [low, high]};
   ``code`` {package_version, git_commit, git_dirty}; ``packages`` {name: version};
   ``machine`` {platform, python, cpu_count}; ``created`` (UTC ISO time, the only field
@@ -32,6 +34,8 @@ FAILURE_TAGS: tuple[str, ...] = ("Stage", "Repeat", "Target", "Exec")
 RECORDED_PACKAGES: tuple[str, ...] = ("tfp-bench", "torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy",
                                       "mani-skill", "sapien")
 EPISODE_FIELDS: tuple[str, ...] = ("seed", "success", "steps", "queries", "dt_mean", "dt_std", "dt_cv", "failure_tag")
+#: recorded when the env's info has them (results files written before ``stage`` lack it)
+OPTIONAL_EPISODE_FIELDS: tuple[str, ...] = ("stage",)
 
 
 def config_hash(config: dict[str, Any]) -> str:
@@ -87,7 +91,8 @@ def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name
     by_seed = {e["seed"]: e for e in episodes}
     if sorted(by_seed) != sorted(seeds) or len(episodes) != len(seeds):
         raise ValueError(f"episode records do not match the seeds: {len(episodes)} records for {len(seeds)} seeds")
-    ordered = [{k: by_seed[s][k] for k in EPISODE_FIELDS} for s in seeds]
+    fields = EPISODE_FIELDS + OPTIONAL_EPISODE_FIELDS
+    ordered = [{k: by_seed[s][k] for k in fields if k in by_seed[s]} for s in seeds]
     return {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,

@@ -98,7 +98,9 @@ def validate_results(doc: Any, min_episodes: int = PROTOCOL_EPISODES) -> list[st
                 p.append(f"{where}.failure_tag: a successful episode has tag {tag!r}")
             if not ep["success"] and tag not in FAILURE_TAGS:
                 p.append(f"{where}.failure_tag: expected one of {', '.join(FAILURE_TAGS)}, got {tag!r}")
-            for k in ("steps", "queries"):
+            for k in ("steps", "queries", "stage"):
+                if k == "stage" and k not in ep:
+                    continue
                 if not isinstance(ep[k], int) or isinstance(ep[k], bool) or ep[k] < 0:
                     p.append(f"{where}.{k}: expected a non-negative integer, got {ep[k]!r}")
     n = _get(doc, "summary.episodes", p, int)
