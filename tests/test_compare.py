@@ -20,8 +20,19 @@ def test_rows_intervals_and_differences():
     table = comparison_table([_doc("tfp", 92), _doc("reactive", 40)]).splitlines()
     # seeds 0-39 solved by both, 40-91 only by tfp: 52 discordant pairs, all one way
     assert table[2].startswith("| tfp | 92/100 | [85.0, 95.9] | +52.0 [+41.0, +63.0] | 52/0, p=4.4e-16 | Target 8 | "
-                               "0.400 | `abababababab` |")
+                               "- | 0.400 | `abababababab` |")
     assert table[3].startswith("| reactive | 40/100 | [30.9, 49.8] | - | - | Target 60 |")
+
+
+def test_mean_final_stage_where_every_record_has_one():
+    tfp, reactive = _doc("tfp", 3, n=4), _doc("reactive", 0, n=4)
+    for e, st in zip(tfp["episodes"], [2, 2, 1, 0]):
+        e["stage"] = st
+    for e in reactive["episodes"][:3]:  # one record without a stage: no mean
+        e["stage"] = 0
+    table = comparison_table([tfp, reactive]).splitlines()
+    assert "| Target 1 | 1.25 | 0.400 |" in table[2]
+    assert "| Target 4 | - | 0.400 |" in table[3]
 
 
 def test_paired_column_needs_the_same_seeds():

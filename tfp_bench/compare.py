@@ -1,8 +1,9 @@
 """A comparison table of results files against a baseline agent: success with its Wilson
 95% interval, the Wald interval of the difference to the baseline (the paper's
 statistic), the paired view where both ran the same seeds (seeds only this agent solved /
-only the baseline solved, exact McNemar p), failure tags, mean query interval and the
-checkpoint's hash."""
+only the baseline solved, exact McNemar p), failure tags, the mean final stage (how far
+episodes got; "-" for files written before records carried it), mean query interval and
+the checkpoint's hash."""
 
 from __future__ import annotations
 
@@ -35,6 +36,13 @@ def _paired(doc: dict[str, Any], base: dict[str, Any]) -> str:
     return f"{b}/{c}, p={mcnemar_exact(b, c):.2g}"
 
 
+def _mean_stage(doc: dict[str, Any]) -> str:
+    stages = [e.get("stage") for e in doc["episodes"]]
+    if not stages or any(st is None for st in stages):
+        return "-"
+    return f"{sum(stages) / len(stages):.2f}"
+
+
 def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
     """Markdown table, one row per results file, in the order given."""
     envs = {d["env"]["id"] for d in docs}
@@ -44,7 +52,7 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
     if len(base) > 1:
         raise ValueError(f"{len(base)} results files for the baseline {baseline!r}; pass one")
     lines = [f"| agent | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | paired vs {baseline} | "
-             "failure tags | mean dt (s) | checkpoint sha256 |", "|---|---|---|---|---|---|---|---|"]
+             "failure tags | mean final stage | mean dt (s) | checkpoint sha256 |", "|---|---|---|---|---|---|---|---|---|"]
     for d in docs:
         s, n = d["summary"]["successes"], d["summary"]["episodes"]
         w = wilson_interval(s, n).as_percent()
@@ -60,5 +68,5 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
         dt = sum(e["dt_mean"] for e in d["episodes"]) / max(len(d["episodes"]), 1)
         sha = d["agent"].get("checkpoint_sha256") or "-"
         lines.append(f"| {d['agent']['name']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | {vs} | {paired} | {tag_text} | "
-                     f"{dt:.3f} | {'`' + sha[:12] + '`' if sha != '-' else '-'} |")
+                     f"{_mean_stage(d)} | {dt:.3f} | {'`' + sha[:12] + '`' if sha != '-' else '-'} |")
     return "\n".join(lines)
