@@ -6,7 +6,7 @@ gripper close the TCP's xy distance to the nearest block and to the nearest midp
 two blocks (policy averaging between two demonstrated targets lands near a midpoint).
 
     git checkout 136f044 && OMP_NUM_THREADS=1 .venv/bin/python \
-        leaderboards/diagnostics/counting_random_slots/diagnose.py tfp CHECKPOINT 24
+        leaderboards/diagnostics/counting_random_slots_diagnose.py tfp CHECKPOINT 24
 """
 
 from __future__ import annotations
