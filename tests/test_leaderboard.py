@@ -43,6 +43,21 @@ def test_good_file_is_accepted_and_rendered(tmp_path):
     assert html.count("<svg") == 1 and "class='rep'" in html and "class='run'" in html
 
 
+def test_only_track_folders_are_entries(tmp_path):
+    """Files kept beside the entries (diagnostics/<topic>/...) never reach the tables."""
+    from tfp_bench.leaderboard import load_entries
+
+    lb = tmp_path / "lb"
+    submit_path = tmp_path / "results.json"
+    submit_path.write_text(json.dumps(make_doc(80)))
+    submit(submit_path, lb)
+    side = lb / "diagnostics" / "old_layout"
+    side.mkdir(parents=True)
+    (side / "tfp_large.json").write_text(json.dumps(make_doc(6, agent="tfp")))
+    assert [d["agent"]["name"] for d in load_entries(lb)] == ["gru"]
+    assert "| tfp |" not in render(lb)[0].read_text()
+
+
 def test_training_label_tells_budgets_apart(tmp_path):
     from tfp_bench.leaderboard import training_label
 

@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from tfp_bench.envs.a1.base import OBS_MODES
 from tfp_bench.io import write_json_atomic, write_text_atomic
 from tfp_bench.validation import PROTOCOL_EPISODES, validate_results
 
@@ -51,8 +52,9 @@ def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int = PROTO
 
 
 def load_entries(root: Path = DEFAULT_DIR) -> list[dict[str, Any]]:
+    """The entries under ``<track>/<env>/``; other folders (``diagnostics/``) are not read."""
     entries = []
-    for p in sorted(root.glob("*/*/*.json")):
+    for p in sorted(q for track in OBS_MODES for q in (root / track).glob("*/*.json")):
         doc = json.loads(p.read_text())
         entries.append(doc)
     return entries
