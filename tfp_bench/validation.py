@@ -10,7 +10,8 @@ from tfp_bench.envs import ENV_IDS
 from tfp_bench.envs.a1.base import OBS_MODES
 from tfp_bench.executor import SCHEDULES
 from tfp_bench.protocol import test_seeds
-from tfp_bench.results import EPISODE_FIELDS, FAILURE_TAGS, SCHEMA, SCHEMA_VERSION, config_hash
+from tfp_bench.results import (EPISODE_FIELDS, FAILURE_TAGS, OPTIONAL_EPISODE_FIELDS, SCHEMA, SCHEMA_VERSION,
+                               config_hash)
 from tfp_bench.stats import wilson_interval
 
 #: the fewest test episodes a leaderboard entry must have
@@ -98,9 +99,7 @@ def validate_results(doc: Any, min_episodes: int = PROTOCOL_EPISODES) -> list[st
                 p.append(f"{where}.failure_tag: a successful episode has tag {tag!r}")
             if not ep["success"] and tag not in FAILURE_TAGS:
                 p.append(f"{where}.failure_tag: expected one of {', '.join(FAILURE_TAGS)}, got {tag!r}")
-            for k in ("steps", "queries", "stage"):
-                if k == "stage" and k not in ep:
-                    continue
+            for k in ("steps", "queries", *(f for f in OPTIONAL_EPISODE_FIELDS if f in ep)):
                 if not isinstance(ep[k], int) or isinstance(ep[k], bool) or ep[k] < 0:
                     p.append(f"{where}.{k}: expected a non-negative integer, got {ep[k]!r}")
     n = _get(doc, "summary.episodes", p, int)
