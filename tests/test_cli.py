@@ -25,6 +25,9 @@ def test_eval_writes_results_and_submit_rejects_short_runs(tmp_path):
     assert r.exit_code == 0, r.output
     doc = json.loads((out / "results.json").read_text())
     assert doc["summary"]["successes"] == 2
+    # not a terminal: progress comes as plain lines, one per episode here, not one bar at the end
+    assert "eval oracle on TFP/ObjectSwap-v0 1/2" in r.output
+    assert "eval oracle on TFP/ObjectSwap-v0 2/2" in r.output
     r = runner.invoke(app, ["submit", str(out / "results.json"), "--root", str(tmp_path / "lb")])
     assert r.exit_code == 1
     assert "seeds: 2 episodes, the protocol needs at least 100" in r.output

@@ -12,10 +12,10 @@ from pathlib import Path
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from tfp_bench.budgets import BUDGET_HELP, budget_mismatch, get_budget
+from tfp_bench.progress import make_progress
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="tfp-bench: memory-dependent manipulation benchmarks.")
@@ -23,11 +23,6 @@ console = Console()
 
 DEFAULT_ENV = "TFP/ObjectSwap-v0"
 RUNS_DIR = Path("runs")
-
-
-def _progress() -> Progress:
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=console)
 
 
 def _fail(msg: str) -> None:
@@ -75,7 +70,7 @@ def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers,
                          agent_options={"checkpoint": checkpoint} if checkpoint else {})
         out = Path(out) if out else _run_dir(agent, env_id, track, schedule)
         already = len(load_records(out))
-        with _progress() as prog:
+        with make_progress(console) as prog:
             task = prog.add_task(f"eval {agent} on {env_id}", total=episodes, completed=min(already, episodes),
                                  status=f"resumed {already}" if already else "")
             wins = [0]
@@ -120,7 +115,7 @@ def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) 
 
     cfg_exec = _executor(schedule, 10, 3)
     try:
-        with _progress() as prog:
+        with make_progress(console) as prog:
             task = prog.add_task(f"collect {env_id}", total=episodes, status="")
             meta = collect(env_id, episodes, dest, track, cfg_exec,
                            on_episode=lambda i, r: prog.update(task, advance=1, status=f"expert ok: {r['success']}"))
@@ -136,7 +131,7 @@ def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: in
 
     try:
         cfg = TrainConfig(steps=steps, mode=mode, seed=seed, log_every=max(1, min(100, steps // 20)))
-        with _progress() as prog:
+        with make_progress(console) as prog:
             task = prog.add_task(f"train {agent} ({mode})", total=steps, status="")
             path = train(dataset, agent, out, cfg, device=device, on_log=lambda e: prog.update(
                 task, completed=e["step"], status=f"loss {e['loss']:.4f}  {e['chunks_per_s']:.0f} chunks/s"))
