@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from tfp_bench.leaderboard import DEFAULT_DIR, entry_path, render_html, render_markdown
+from tfp_bench.leaderboard import DEFAULT_DIR, entry_path, entry_paths, render_html, render_markdown
 from tfp_bench.validation import validate_results
 
-ENTRIES = sorted(DEFAULT_DIR.glob("*/TFP_*/*.json"))
+ENTRIES = entry_paths(DEFAULT_DIR)
 RESULTS_ELSEWHERE = sorted((DEFAULT_DIR / "diagnostics").glob("*.json"))
 
 

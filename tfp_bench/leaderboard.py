@@ -51,13 +51,14 @@ def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int = PROTO
     return dest
 
 
+def entry_paths(root: Path = DEFAULT_DIR) -> list[Path]:
+    """The entry files under ``<track>/<env>/``, sorted; other folders (``diagnostics/``) are not entries."""
+    return sorted(q for track in OBS_MODES for q in (root / track).glob("*/*.json"))
+
+
 def load_entries(root: Path = DEFAULT_DIR) -> list[dict[str, Any]]:
-    """The entries under ``<track>/<env>/``; other folders (``diagnostics/``) are not read."""
-    entries = []
-    for p in sorted(q for track in OBS_MODES for q in (root / track).glob("*/*.json")):
-        doc = json.loads(p.read_text())
-        entries.append(doc)
-    return entries
+    """The parsed entries, in ``entry_paths`` order."""
+    return [json.loads(p.read_text()) for p in entry_paths(root)]
 
 
 def training_label(agent_config: dict[str, Any]) -> str:
