@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from .memory import MEMORIES
+from .memory import MEMORIES, memory_spec
 
-AGENT_NAMES: tuple[str, ...] = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
+#: the learned agents: one per memory (``memory.MEMORIES``)
+AGENT_NAMES: tuple[str, ...] = tuple(MEMORIES)
 
 
 @dataclass(frozen=True)
@@ -14,8 +15,9 @@ class PolicyConfig:
     """The policy: observation encoder -> memory -> AdaLN flow-matching chunk decoder.
 
     Attributes:
-        memory: one of ``memory.MEMORIES`` (the agent's name selects it).
-        d_h: belief size (256 as in the paper; 0 for ``reactive``).
+        memory: a key of ``memory.MEMORIES`` (the agent's name selects it).
+        d_h: belief size (256 as in the paper; 0 for a memory that is not stateful,
+            ``reactive``).
         d_x: observation summary size.
         enc_hidden: hidden width of the state MLP.
         instr_dim: instruction token embedding size.
@@ -54,9 +56,10 @@ class PolicyConfig:
                      "euler_steps", "max_tokens"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PolicyConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.memory == "reactive" and self.d_h != 0:
-            raise ValueError(f"PolicyConfig.d_h must be 0 for the reactive agent, got {self.d_h}")
-        if self.memory != "reactive" and self.d_h < 2:
+        stateful = memory_spec(self.memory).stateful
+        if not stateful and self.d_h != 0:
+            raise ValueError(f"PolicyConfig.d_h must be 0 for the memoryless {self.memory!r} agent, got {self.d_h}")
+        if stateful and self.d_h < 2:
             raise ValueError(f"PolicyConfig.d_h must be >= 2 for memory {self.memory!r}, got {self.d_h}")
         if self.nominal_dt <= 0:
             raise ValueError(f"PolicyConfig.nominal_dt must be > 0, got {self.nominal_dt}")
@@ -66,11 +69,11 @@ class PolicyConfig:
 
 
 def config_for(agent: str, **overrides) -> PolicyConfig:
-    """The PolicyConfig of a named agent (``tfp``, ``gru``, ..., ``reactive``)."""
-    if agent not in AGENT_NAMES:
-        raise ValueError(f"unknown agent {agent!r}; valid memory agents: {', '.join(AGENT_NAMES)}")
-    base = {"memory": agent}
-    if agent == "reactive":
+    """The PolicyConfig of a named learned agent (a key of ``MEMORIES``)."""
+    if agent not in MEMORIES:
+        raise ValueError(f"unknown agent {agent!r}; valid memory agents: {', '.join(MEMORIES)}")
+    base: dict = {"memory": agent}
+    if not memory_spec(agent).stateful:
         base["d_h"] = 0
     base.update(overrides)
     return PolicyConfig(**base)

@@ -1,9 +1,10 @@
-"""The learned memory agents (tfp, tfp-no-dt, gru, s4d, fixed-decay, reactive) as
-:class:`tfp_bench.agent.Agent` s, loaded from a checkpoint."""
+"""The learned memory agents as :class:`tfp_bench.agent.Agent` s, loaded from a checkpoint:
+one agent per row of ``memory.MEMORIES`` (``learned_agent_class``)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -11,31 +12,37 @@ import torch
 
 from tfp_bench.agent import Agent, AgentContext
 from tfp_bench.checkpoint import default_path, load_checkpoint
+from tfp_bench.protocol import SAMPLE_STREAM, stream
 
 from .features import flatten_state, tokenize
-
-SAMPLE_STREAM = 17
+from .memory import MEMORIES
+from .model import MemoryPolicy
 
 
 class LearnedAgent(Agent):
     """A trained MemoryPolicy: per query, encode -> memory step with the measured dt ->
-    sample a chunk (10 Euler steps) with a generator seeded by the episode seed.
-    ``ctx.options["checkpoint"]`` names the weights (default ``checkpoints/<env>__<track>__<agent>.pt``)."""
+    sample a chunk (``euler_steps`` Euler steps) with a generator seeded by the episode seed.
+
+    ``ctx.options``: ``checkpoint`` names the weights; without it they are looked up at
+    ``checkpoint.default_path`` from ``budget`` (default ``quick``) and ``train_seed``
+    (default 0). ``noise_scale`` scales the initial flow noise (default 1).
+    """
 
     memory_kind = "tfp"
 
     def __init__(self, ctx: AgentContext) -> None:
         super().__init__(ctx)
-        from tfp_bench.training import build_policy
-
         self.name = self.memory_kind
-        path = ctx.options.get("checkpoint") or default_path(self.name, ctx.env_id, ctx.obs_mode)
-        if not ctx.options.get("checkpoint") and not path.exists():
-            raise ValueError(f"no checkpoint for agent {self.name!r} on {ctx.env_id} ({ctx.obs_mode} track) at "
-                             f"{path}; train one with `tfp-bench train --agent {self.name} --env {ctx.env_id}`")
+        given = ctx.options.get("checkpoint")
+        budget = str(ctx.options.get("budget") or "quick")
+        path = given or default_path(self.name, ctx.env_id, ctx.obs_mode, budget, int(ctx.options.get("train_seed", 0)))
+        if not given and not path.exists():
+            raise ValueError(f"no checkpoint for agent {self.name!r} on {ctx.env_id} ({ctx.obs_mode} track, budget "
+                             f"{budget!r}) at {path}; train one with `tfp-bench train --agent {self.name} "
+                             f"--env {ctx.env_id} --budget {budget}`")
         self._path = str(path)
         self.ck = load_checkpoint(path, agent=self.name, env_id=ctx.env_id, track=ctx.obs_mode)
-        self.policy = build_policy(self.ck)
+        self.policy = MemoryPolicy.from_checkpoint(self.ck)
         if self.policy.cfg.horizon != ctx.horizon:
             raise ValueError(f"checkpoint {path} predicts chunks of H={self.policy.cfg.horizon}, "
                              f"the executor runs H={ctx.horizon}")
@@ -48,8 +55,7 @@ class LearnedAgent(Agent):
     def reset(self, seed: int) -> None:
         self.h = self.policy.initial_state(1)
         self._first = True
-        self._gen = torch.Generator().manual_seed(int(np.random.SeedSequence([int(seed), SAMPLE_STREAM])
-                                                      .generate_state(1)[0]))
+        self._gen = torch.Generator().manual_seed(int(stream(seed, SAMPLE_STREAM).generate_state(1)[0]))
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:
@@ -77,14 +83,11 @@ class LearnedAgent(Agent):
         return self._path
 
 
-def _make(kind: str) -> type[LearnedAgent]:
-    return type(f"{kind.title().replace('-', '')}Agent", (LearnedAgent,), {"memory_kind": kind, "__doc__":
-                f"The {kind!r} memory agent (see LearnedAgent)."})
-
-
-TFPAgent = _make("tfp")
-TFPNoDtAgent = _make("tfp-no-dt")
-GRUAgent = _make("gru")
-S4DAgent = _make("s4d")
-FixedDecayAgent = _make("fixed-decay")
-ReactiveAgent = _make("reactive")
+@cache
+def learned_agent_class(memory: str) -> type[LearnedAgent]:
+    """The agent class of a memory in ``MEMORIES`` (one class per memory, made once)."""
+    if memory not in MEMORIES:
+        raise ValueError(f"unknown learned agent {memory!r}; valid: {', '.join(MEMORIES)}")
+    name = "".join(part.title() for part in memory.split("-")) + "Agent"
+    return type(name, (LearnedAgent,), {"memory_kind": memory, "__module__": __name__,
+                                        "__doc__": f"The {memory!r} memory agent: {MEMORIES[memory].summary}."})

@@ -1,13 +1,18 @@
 """Memory modules: each maps (x_t, h_{t-1}, dt_t) to the new belief h_t.
 
 Shapes: x (B, Dx), h (B, Dh), dt (B, 1) seconds since the previous query. ``step``
-returns the new state (B, Dh). Adding a memory means adding one small module here and
-registering it in ``MEMORIES``.
+returns the new state (B, Dh).
+
+``MEMORIES`` is the one table of memories: each row is a built-in learned agent of the
+same name (its config, its agent class, its CLI name and its tests derive from the row).
+Adding a memory is one small module here and one row.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -129,23 +134,47 @@ class NoMemory(nn.Module):
         return h
 
 
+@dataclass(frozen=True)
+class MemorySpec:
+    """One row of ``MEMORIES``.
+
+    Attributes:
+        build: ``build(d_x, d_h, nominal_dt) -> module`` with ``step(x, h, dt) -> h``.
+        uses_dt: whether the belief update reads the measured dt (a test checks that
+            the others ignore it).
+        stateful: False for a memoryless agent (d_h = 0).
+        summary: one line for ``tfp-bench list`` and the docs.
+    """
+
+    build: Callable[[int, int, float], nn.Module]
+    uses_dt: bool
+    summary: str
+    stateful: bool = True
+
+
+MEMORIES: dict[str, MemorySpec] = {
+    "tfp": MemorySpec(lambda d_x, d_h, dt0: LTCMemory(d_x, d_h), True,
+                      "LTC belief updated with the measured dt (the paper's TFP)"),
+    "tfp-no-dt": MemorySpec(lambda d_x, d_h, dt0: LTCMemory(d_x, d_h, constant_dt=dt0), False,
+                            "LTC belief with dt replaced by the constant nominal_dt"),
+    "gru": MemorySpec(lambda d_x, d_h, dt0: GRUMemory(d_x, d_h), False, "step-indexed GRU cell"),
+    "s4d": MemorySpec(lambda d_x, d_h, dt0: S4DMemory(d_x, d_h, nominal_dt=dt0), False,
+                      "diagonal state-space memory, fixed step"),
+    "s4d-dt": MemorySpec(lambda d_x, d_h, dt0: S4DMemory(d_x, d_h, use_dt=True, nominal_dt=dt0), True,
+                         "diagonal state-space memory, step scaled by the measured dt"),
+    "fixed-decay": MemorySpec(lambda d_x, d_h, dt0: LTCMemory(d_x, d_h, fixed_tau=True), True,
+                              "LTC with learned constant time constants, measured dt"),
+    "reactive": MemorySpec(lambda d_x, d_h, dt0: NoMemory(), False, "no memory", stateful=False),
+}
+
+
+def memory_spec(kind: str) -> MemorySpec:
+    """The row of a memory, or ValueError listing the valid ones."""
+    if kind not in MEMORIES:
+        raise ValueError(f"unknown memory {kind!r}; valid: {', '.join(MEMORIES)}")
+    return MEMORIES[kind]
+
+
 def build_memory(kind: str, d_x: int, d_h: int, nominal_dt: float) -> nn.Module:
-    """The memory module of an agent kind (see ``agents/configs.py``)."""
-    if kind == "tfp":
-        return LTCMemory(d_x, d_h)
-    if kind == "tfp-no-dt":
-        return LTCMemory(d_x, d_h, constant_dt=nominal_dt)
-    if kind == "fixed-decay":
-        return LTCMemory(d_x, d_h, fixed_tau=True)
-    if kind == "gru":
-        return GRUMemory(d_x, d_h)
-    if kind == "s4d":
-        return S4DMemory(d_x, d_h, nominal_dt=nominal_dt)
-    if kind == "s4d-dt":
-        return S4DMemory(d_x, d_h, use_dt=True, nominal_dt=nominal_dt)
-    if kind == "reactive":
-        return NoMemory()
-    raise ValueError(f"unknown memory {kind!r}; valid: {', '.join(MEMORIES)}")
-
-
-MEMORIES: tuple[str, ...] = ("tfp", "tfp-no-dt", "gru", "s4d", "s4d-dt", "fixed-decay", "reactive")
+    """The memory module of a kind (a key of ``MEMORIES``)."""
+    return memory_spec(kind).build(d_x, d_h, nominal_dt)

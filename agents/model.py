@@ -8,6 +8,7 @@ Dx observation summary, Dh belief, L instruction tokens.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 from torch import nn
@@ -111,7 +112,12 @@ class FlowDecoder(nn.Module):
 
 
 class MemoryPolicy(nn.Module):
-    """Encoder + memory + flow decoder, with observation/action normalisation buffers."""
+    """Encoder + memory + flow decoder, with observation/action normalisation buffers.
+
+    Two modes of the memory, as TorchRL keeps them in one module: :meth:`step_memory`
+    (one query, what an agent runs) and :meth:`unroll` (T consecutive queries, what
+    training runs); a test checks that they agree.
+    """
 
     def __init__(self, cfg: PolicyConfig, obs_dim: int, vocab_size: int, n_cameras: int = 0) -> None:
         super().__init__()
@@ -143,6 +149,35 @@ class MemoryPolicy(nn.Module):
         """New belief (B, Dh); rows with ``is_init`` (B, 1) start from zero."""
         h = torch.where(is_init, torch.zeros_like(h), h)
         return self.memory.step(x, h, dt)
+
+    def unroll(self, x: torch.Tensor, h0: torch.Tensor, dt: torch.Tensor, is_init: torch.Tensor,
+               valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Sequence mode: the belief over T queries.
+
+        Args:
+            x: encoded observations (B, T, Dx).
+            h0: belief before the first query (B, Dh).
+            dt: seconds since each query's previous one (B, T, 1).
+            is_init: (B, T, 1) True at an episode's first query (the belief restarts there).
+            valid: (B, T) False on padding past an episode's end: the belief is held there.
+
+        Returns:
+            hs (B, T, Dh), the belief after each query, and the final belief (B, Dh).
+        """
+        h, hs = h0, []
+        for j in range(x.shape[1]):
+            h_new = self.step_memory(x[:, j], h, dt[:, j], is_init[:, j])
+            h = h_new if valid is None else torch.where(valid[:, j:j + 1], h_new, h)
+            hs.append(h)
+        return torch.stack(hs, 1), h
+
+    @classmethod
+    def from_checkpoint(cls, ck: dict[str, Any]) -> MemoryPolicy:
+        """The policy of a loaded checkpoint (``tfp_bench.checkpoint.load_checkpoint``), in
+        eval mode."""
+        policy = cls(PolicyConfig(**ck["policy_config"]), ck["obs_dim"], len(ck["vocab"]), len(ck["camera_keys"]))
+        policy.load_state_dict(ck["state_dict"])
+        return policy.eval()
 
     def flow_loss(self, x: torch.Tensor, h: torch.Tensor, chunk: torch.Tensor, generator: torch.Generator,
                   weight: torch.Tensor | None = None, ref: torch.Tensor | None = None) -> torch.Tensor:

@@ -9,8 +9,7 @@ import numpy as np
 
 from tfp_bench.agent import Agent, AgentContext
 from tfp_bench.envs import expert_rng, make_expert
-
-RANDOM_STREAM = 13
+from tfp_bench.protocol import RANDOM_AGENT_STREAM, stream
 
 
 class OracleAgent(Agent):
@@ -55,7 +54,7 @@ class RandomAgent(Agent):
         self._rng = np.random.default_rng(0)
 
     def reset(self, seed: int) -> None:
-        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), RANDOM_STREAM]))
+        self._rng = np.random.default_rng(stream(seed, RANDOM_AGENT_STREAM))
 
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:
         low, high = np.asarray(self.ctx.action_low), np.asarray(self.ctx.action_high)

@@ -10,7 +10,7 @@ far the mugs have moved from where they were placed by step 10 (the original's m
 dynamic bodies lifted 1000 m: they fall during the cue, come back with that velocity and
 slide, the one over the ball differently from the others).
 
-    .venv/bin/pip install --no-deps mikasa-robo-suite==1.0.0   # optional
+    .venv/bin/pip install --no-deps mikasa-robo-suite==1.0.0   # scripts/setup.sh does this
     .venv/bin/python benchmarks/mikasa_crosscheck.py [--episodes 20] [--json out.json]
 
 It re-executes itself with ``MS_ASSET_DIR`` set before ManiSkill is imported.
@@ -60,16 +60,25 @@ def write_mug_assets(root: Path) -> None:
     (root / "assets/mani_skill2_ycb/info_pick_v0.json").write_text(json.dumps(info))
 
 
+class _MikasaConfig:
+    """The fields of ``ShellGameConfig`` that ``ShellGameExpert`` reads, from the original env."""
+
+    def __init__(self, u) -> None:
+        self.control_mode = u.control_mode
+        freq = getattr(u, "control_freq", None)
+        if not freq or freq <= 0:
+            raise RuntimeError(f"the original env reports no usable control frequency (control_freq={freq!r}); "
+                               f"cannot give the expert its control interval")
+        self.control_dt = 1.0 / float(freq)   # seconds per env step (one controller update)
+
+
 class MikasaView:
     """What ``ShellGameExpert`` reads, taken from the original env's internals."""
 
     def __init__(self, env) -> None:
         self.env = env
         self.u = env.unwrapped
-
-        class _Cfg:
-            control_mode = self.u.control_mode
-        self.config = _Cfg()
+        self.config = _MikasaConfig(self.u)
 
     @property
     def unwrapped(self):
@@ -146,6 +155,7 @@ def compare(episodes: int) -> dict:
     import tfp_bench  # noqa: F401
 
     ours = gym.make("TFP/ShellGameTouch-v0")
+    dt_ours = float(ours.unwrapped.config.control_dt)
     rows_ours = [_episode(ours, ours, s, True) for s in range(episodes)]
     ours.close()
     orig = gym.make("ShellGameTouch-v0", num_envs=1, obs_mode="state", sim_backend="physx_cpu",
@@ -153,7 +163,9 @@ def compare(episodes: int) -> dict:
     view = MikasaView(orig)
     rows_orig = [_episode(orig, view, s, False) for s in range(episodes)]
     orig.close()
-    return {"tfp": _summary(rows_ours), "mikasa": _summary(rows_orig), "rows": [rows_ours, rows_orig]}
+    return {"tfp": {**_summary(rows_ours), "control_dt": dt_ours},
+            "mikasa": {**_summary(rows_orig), "control_dt": view.config.control_dt},
+            "rows": [rows_ours, rows_orig]}
 
 
 def main() -> None:

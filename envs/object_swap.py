@@ -17,7 +17,6 @@ PAD_JITTER = 0.01       # m, per-episode pad offset (uniform, each axis)
 PLACE_JITTER = 0.01     # m, block offset on its pad (uniform, each axis)
 YAW_JITTER = 0.35       # rad, block yaw (uniform)
 ON_PAD_RADIUS = 0.03    # m, block centre within this of a pad centre counts as on it
-FAILURE_TAGS: tuple[str, ...] = ("Stage", "Repeat", "Target", "Exec")
 
 
 def sample_block_offset(rng: np.random.Generator) -> tuple[np.ndarray, float]:
@@ -34,16 +33,17 @@ class ObjectSwapEnv(A1TaskEnv):
     a third, empty buffer pad stands between them. Instruction: "swap the red block and
     the blue block". The robot must move one block to the buffer, the other onto the
     freed pad, the first onto the other freed pad, return home with the gripper open,
-    and then keep still until the episode ends (400 steps = 20 s).
+    and then keep still until the episode ends (450 steps = 22.5 s).
 
     **Randomizations:** which block starts on which pad (fair coin); pad positions
     (+-1 cm each axis); each block's offset on its pad (+-1 cm) and yaw (+-0.35 rad);
     the arm's start joints (home +- 0.02 rad).
 
     **Success Conditions** (at the final step): each block rests on the pad where the
-    other started (centre within 3 cm), the gripper is open, the arm is at home (every
-    joint within 0.1 rad) and at rest. Swapping back or continuing to move blocks after
-    the swap fails.
+    other started (centre within 3 cm, not held, not tipped), the gripper is open, the
+    arm is at home (every joint within 0.1 rad) and at rest. Only the final state counts:
+    swapping back fails, and so does a block moved after the swap that does not end on its
+    swapped pad (a block picked up and put back there does not fail the episode).
 
     **Memory Requirement:** the swapped end state is itself a valid start state (the
     start assignment is random, and start and end poses of blocks and arm share one
@@ -53,10 +53,10 @@ class ObjectSwapEnv(A1TaskEnv):
     ``info`` (privileged, for analysis only): ``stage`` (0 start, 1 first block on the
     buffer, 2 second block moved, 3 swapped), ``events`` (``grasp:<block>``,
     ``release:<block>``, ``place:<block>:<pad>``, ``subgoal:<stage>``), ``object_poses``,
-    ``start_pads``, ``success``, ``failure_tag`` (the tag if the episode ended now:
-    Exec - a block off every pad and not held, or tipped; Repeat - a block moved after the
-    swap was complete; Target - a block placed on a pad that is not the next one in the
-    swap; Stage - the swap is incomplete or the arm is not back home).
+    ``start_pads``, ``swapped``, ``success``, ``failure_tag`` (the tag if the episode
+    ended now: Exec - a block off every pad and not held, or tipped; Repeat - a block
+    moved after the swap was complete; Target - a block placed on a pad that is not the
+    next one in the swap; Stage - the swap is incomplete or the arm is not back home).
     """
 
     n_objects = 2

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up tfp-bench on a fresh Debian 12 machine: system GL libraries for headless
 # MuJoCo rendering (when run as root), a .venv with torch's CPU wheel first, then the
-# package with the extras named in TFP_EXTRAS (default: dev,maniskill), then -- if SAPIEN
+# package with the extras named in TFP_EXTRAS (default: dev,maniskill) and, with maniskill,
+# mikasa-robo-suite (--no-deps; for the MIKASA cross-check), then -- if SAPIEN
 # finds no Vulkan device and this is Debian 12 run as root -- Mesa 25 lavapipe from
 # bookworm-backports (ManiSkill's renderer needs Vulkan even for state observations).
 # Safe to run again.
@@ -33,6 +34,12 @@ echo "[setup] installing torch 2.13.0 (CPU wheel) first, alone"
 .venv/bin/pip install -q --disable-pip-version-check torch==2.13.0
 echo "[setup] installing tfp-bench with extras [$EXTRAS]"
 .venv/bin/pip install -q --disable-pip-version-check -e ".[$EXTRAS]"
+if [[ ",$EXTRAS," == *",maniskill,"* ]]; then
+  # MIKASA-Robo's original ShellGameTouch for the cross-check; its own pins would fight
+  # mani-skill's, so without dependencies (it runs on what the maniskill extra installs)
+  echo "[setup] installing mikasa-robo-suite 1.0.0 (--no-deps) for the MIKASA cross-check"
+  .venv/bin/pip install -q --disable-pip-version-check --no-deps mikasa-robo-suite==1.0.0
+fi
 
 vulkan_ok() { .venv/bin/python -c "import sapien; sapien.render.RenderSystem()" >/dev/null 2>&1; }
 if .venv/bin/python -c "import sapien" >/dev/null 2>&1 && ! vulkan_ok; then

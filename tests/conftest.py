@@ -1,15 +1,66 @@
-"""Shared fixtures: expert rollouts are expensive, so each env's are run once."""
+"""Shared fixtures: expert rollouts are expensive, so each env's are run once; and the
+parametrisation over every registered task, with its simulator's marker.
+
+A simulator that cannot run here (ManiSkill without its package or a Vulkan device) makes
+its tests skip with the reason, unless TFP_REQUIRE_MANISKILL=1 (set by .ci/run), under
+which they fail instead.
+"""
 
 from __future__ import annotations
+
+import os
+from functools import cache
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401
-from tfp_bench.envs import expert_rng, make_expert
+from tfp_bench.envs import SIMULATORS, TASKS, expert_rng, make_expert
 
 EXPERT_SEEDS = list(range(100))  # the issue's "100 fixed seeds"
+
+
+@cache
+def simulator_ready(simulator: str) -> tuple[bool, str]:
+    """Whether a simulator's envs can be made here, and why not."""
+    if simulator == "mujoco":
+        return True, ""
+    if simulator == "maniskill":
+        try:
+            import mani_skill  # noqa: F401
+        except ImportError:
+            return False, "mani-skill not installed (pip install -e '.[maniskill]')"
+        from tfp_bench.envs.shell_game.vulkan import vulkan_device
+        return vulkan_device()
+    return False, f"no readiness check for simulator {simulator!r} (add one in tests/conftest.py)"
+
+
+def require_simulator(simulator: str) -> None:
+    """Skip (or, under TFP_REQUIRE_MANISKILL=1, fail) when the simulator cannot run here."""
+    ready, why = simulator_ready(simulator)
+    if not ready:
+        if os.environ.get("TFP_REQUIRE_MANISKILL") == "1":
+            pytest.fail(f"TFP_REQUIRE_MANISKILL=1 but {simulator} cannot run here: {why}")
+        pytest.skip(f"{simulator} unavailable: {why}")
+
+
+def task_params(modes: bool = False) -> list:
+    """Every registered id (or (id, obs_mode) pair) as a pytest param with its simulator's marker."""
+    out = []
+    for spec in TASKS.values():
+        marks = [getattr(pytest.mark, spec.simulator)]
+        for mode in (spec.obs_modes if modes else (None,)):
+            args = (spec.id, mode) if modes else (spec.id,)
+            out.append(pytest.param(*args, marks=marks, id="-".join(a for a in args if a)))
+    return out
+
+
+@pytest.fixture(autouse=True)
+def _simulator_available(request):
+    for sim in SIMULATORS:
+        if request.node.get_closest_marker(sim) is not None:
+            require_simulator(sim)
 
 
 def rollout_expert(env_id: str, seed: int, obs_mode: str = "state"):

@@ -64,14 +64,54 @@ def test_a_stale_run_folder_is_set_aside_not_lost(tmp_path):
     _set_aside(run)  # nothing there: nothing to do
 
 
-def test_budget_mismatch_names_steps_and_dataset():
-    from tfp_bench.budgets import budget_mismatch, get_budget
+def test_budgets_and_checkpoint_names():
+    from tfp_bench.budgets import budget_label, get_budget
+    from tfp_bench.checkpoint import default_path
 
-    ck = {"train_config": {"steps": 40000}, "dataset_sha256": "1c53506d7a29" + "0" * 52}
-    assert budget_mismatch(ck, "large", None) is None
-    assert budget_mismatch(ck, "large", ck["dataset_sha256"]) is None
-    assert "on dataset 1c53506d7a29, not with budget 'large'" in budget_mismatch(ck, "large", "ff" * 32)
-    assert budget_mismatch(ck, "full", None).startswith("was trained for 40000 steps")
     assert get_budget("large").describe() == "300 demos, 40000 steps"
     with pytest.raises(ValueError, match="unknown budget 'huge'; valid: quick, full, large"):
         get_budget("huge")
+    assert budget_label("large", 40000) == "large" and budget_label("large", 5) == "large-5steps"
+    names = {default_path(a, "TFP/ObjectSwap-v0", "state", b, s).name
+             for a in ("tfp", "gru") for b in ("quick", "large") for s in (0, 1)}
+    assert len(names) == 8  # agent, budget and seed each give their own file
+
+
+def test_list_derives_from_the_tables(monkeypatch):
+    from tfp_bench.agents.memory import MEMORIES
+    from tfp_bench.cli import console
+    from tfp_bench.envs import TASKS
+
+    monkeypatch.setattr(console, "width", 250)  # whole cells, not folded
+    r = runner.invoke(app, ["list"])
+    assert r.exit_code == 0
+    for env_id, spec in TASKS.items():
+        assert env_id in r.output and spec.action_kind in r.output
+    for name in MEMORIES:  # every memory is an agent, s4d-dt included
+        assert f"(memory '{name}')" in r.output
+
+
+@pytest.mark.parametrize("env_id", ["TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0"])
+def test_describe_prints_the_task_docstring(env_id):
+    r = runner.invoke(app, ["describe", env_id])
+    assert r.exit_code == 0, r.output
+    for section in ("Task Description", "Randomizations", "Success Conditions", "Memory Requirement"):
+        assert section in r.output
+    assert "450 steps" in r.output
+
+
+@pytest.mark.parametrize("argv", [["describe", "TFP/Nope-v0"], ["eval", "--agent", "oracle", "--env", "TFP/Nope-v0"],
+                                  ["collect", "--env", "TFP/Nope-v0", "--episodes", "1"],
+                                  ["train", "--agent", "tfp", "--env", "TFP/Nope-v0"],
+                                  ["run", "--agent", "tfp", "--env", "TFP/Nope-v0"]])
+def test_unknown_env_id_fails_loudly_everywhere(argv, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, argv)
+    assert r.exit_code == 2, r.output
+    assert "unknown env id 'TFP/Nope-v0'; valid ids: TFP/ObjectSwap-v0" in " ".join(r.output.split())
+    assert not any(tmp_path.iterdir())  # failed before any work
+
+
+def test_unknown_track_for_an_env_is_a_clear_error():
+    r = runner.invoke(app, ["eval", "--agent", "oracle", "--track", "depth"])
+    assert r.exit_code == 2 and "unknown track/obs_mode 'depth' for TFP/ObjectSwap-v0" in r.output

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -65,7 +64,7 @@ def test_resume_after_kill_neither_loses_nor_repeats(tmp_path):
 def test_unknown_names_list_the_valid_ones():
     with pytest.raises(ValueError, match=r"unknown env id 'TFP/Nope-v0'; valid ids"):
         Session.build("TFP/Nope-v0", "state", "random", ExecutorConfig())
-    with pytest.raises(ValueError, match=r"unknown agent .nope.; valid agents: fixed-decay, gru, oracle, random, reactive, s4d, tfp, tfp-no-dt"):
+    with pytest.raises(ValueError, match=r"unknown agent .nope.; valid agents: fixed-decay, gru, oracle, random, reactive, s4d, s4d-dt, tfp, tfp-no-dt"):
         Session.build("TFP/ObjectSwap-v0", "state", "nope", ExecutorConfig())
     with pytest.raises(ValueError, match=r"unknown track/obs_mode 'depth'"):
         Session.build("TFP/ObjectSwap-v0", "depth", "random", ExecutorConfig())
@@ -78,7 +77,7 @@ def test_plugin_agent_by_module_class_and_bad_chunks_name_the_agent():
     assert record["steps"] == 450 and not record["success"]
     assert td.get("is_init")[0].item() and not td.get("is_init")[1:].any()
     s = Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NaNAgent", ExecutorConfig())
-    with pytest.raises(AgentError, match=r"agent 'nan-agent' returned a chunk with NaN or inf in rows \[2\]"):
+    with pytest.raises(AgentError, match=r"the chunk returned by agent 'nan-agent' contains NaN or inf in rows \[2\]"):
         s.run_episode(0)
     with pytest.raises(ValueError, match=r"not a tfp_bench.agent.Agent"):
         Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NotAnAgent", ExecutorConfig())

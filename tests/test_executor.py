@@ -169,7 +169,7 @@ def test_episode_end_inside_a_prefix_stops_it():
 
 
 @pytest.mark.parametrize("bad,match", [
-    (np.zeros((9, 7)), r"shape \(10, 7\) \(H, Da\), got \(9, 7\)"),
+    (np.zeros((9, 7)), r"shape \(H, Da\) = \(10, 7\), got \(9, 7\)"),
     (np.full((10, 7), np.nan), r"NaN or inf in rows \[0, 1"),
     (np.array([["x"] * 7] * 10), r"real-valued")])
 def test_bad_chunks(bad, match):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import json
 
 import pytest
@@ -10,7 +9,7 @@ import pytest
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.leaderboard import SubmissionError, render, submit
 from tfp_bench.protocol import test_seeds as eval_seeds
-from tfp_bench.results import build_results, compare, config_hash
+from tfp_bench.results import build_results, config_hash
 from tfp_bench.validation import validate_results
 
 
@@ -85,7 +84,7 @@ def test_training_label_tells_budgets_apart(tmp_path):
      "episodes[3].failure_tag: a successful episode has tag 'Oops'"),
     (lambda d: d["episodes"][90].__setitem__("failure_tag", None), "episodes[90].failure_tag: expected one of Stage"),
     (lambda d: d["env"].__setitem__("id", "TFP/Nope-v0"), "env.id: unknown env 'TFP/Nope-v0'"),
-    (lambda d: d.__setitem__("track", "depth"), "track: expected one of state, rgb, state+rgb, got 'depth'"),
+    (lambda d: d.__setitem__("track", "depth"), "track: expected one of state, rgb, state+rgb for TFP/ObjectSwap-v0, got 'depth'"),
     (lambda d: d["agent"]["config"].__setitem__("d_h", 512), "agent.config_hash: does not match agent.config"),
     (lambda d: d["summary"].__setitem__("wilson95", [0.1, 0.9]), "summary.wilson95: [0.1, 0.9] != Wilson interval of 80/100"),
     (lambda d: d["executor"].__setitem__("schedule", "often"), "executor.schedule: expected one of full, adaptive"),
@@ -117,10 +116,3 @@ def test_unreadable_file_is_rejected(tmp_path):
     path.write_text("{")
     with pytest.raises(SubmissionError, match=r"cannot read JSON"):
         submit(path, tmp_path)
-
-
-def test_compare_against_a_baseline():
-    d = compare(make_doc(successes=97), make_doc(successes=92))
-    assert d.estimate == pytest.approx(0.05)
-    assert d.low < 0.05 < d.high
-    assert validate_results(copy.deepcopy(make_doc())) == []

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 
 from tfp_bench.agents.configs import AGENT_NAMES, PolicyConfig, config_for
+from tfp_bench.agents.memory import memory_spec
 from tfp_bench.checkpoint import load_checkpoint
 from tfp_bench.dataset import collect
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.harness import Session
+from tfp_bench.results import file_sha256
 from tfp_bench.training import TrainConfig, train
 
 TINY = {"d_h": 32, "d_x": 32, "enc_hidden": 32, "dec_width": 32, "dec_blocks": 1}
@@ -23,7 +27,7 @@ def demos(tmp_path_factory):
 
 
 def _tiny(agent):
-    return {k: (0 if (k == "d_h" and agent == "reactive") else v) for k, v in TINY.items()}
+    return {k: (0 if (k == "d_h" and not memory_spec(agent).stateful) else v) for k, v in TINY.items()}
 
 
 @pytest.mark.parametrize("agent", AGENT_NAMES)
@@ -76,27 +80,35 @@ def test_checkpoint_errors(demos, tmp_path, monkeypatch):
 def test_config_validation():
     with pytest.raises(ValueError, match=r"unknown agent 'lstm'; valid memory agents: tfp, tfp-no-dt"):
         config_for("lstm")
-    with pytest.raises(ValueError, match=r"PolicyConfig.d_h must be 0 for the reactive agent"):
+    with pytest.raises(ValueError, match=r"PolicyConfig.d_h must be 0 for the memoryless 'reactive' agent"):
         PolicyConfig(memory="reactive", d_h=256)
     with pytest.raises(ValueError, match=r"TrainConfig.mode: unknown 'tbptt'"):
         TrainConfig(mode="tbptt")
 
 
-def test_run_refuses_a_checkpoint_of_another_budget(demos, tmp_path, monkeypatch):
+def test_checkpoints_are_found_by_budget_and_seed(demos, tmp_path, monkeypatch):
+    """``train`` writes to the path of its budget and seed; ``eval`` and ``run`` look there,
+    so a checkpoint of one budget is never evaluated as another's."""
     from typer.testing import CliRunner
 
     from tfp_bench.checkpoint import default_path
     from tfp_bench.cli import app
 
     monkeypatch.chdir(tmp_path)
-    train(demos, "tfp", default_path("tfp", "TFP/ObjectSwap-v0", "state"),
-          TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
-    r = CliRunner().invoke(app, ["run", "--agent", "tfp", "--budget", "large", "--episodes", "1",
-                                 "--leaderboard-dir", str(tmp_path / "lb")])
+    quick = default_path("tfp", "TFP/ObjectSwap-v0", "state", "quick", 0)
+    train(demos, "tfp", quick, TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
+    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--budget", "large", "--episodes", "1"])
     assert r.exit_code == 2, r.output
     flat = " ".join(r.output.split())
-    assert "was trained for 2 steps on dataset" in flat and "not with budget 'large' (300 demos, 40000 steps)" in flat
-    assert not (tmp_path / "runs").exists()  # nothing was evaluated
+    assert "no checkpoint for agent 'tfp' on TFP/ObjectSwap-v0 (state track, budget 'large')" in flat
+    assert "TFP_ObjectSwap-v0__state__tfp__large__seed0.pt" in flat and not (tmp_path / "runs").exists()
+    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--train-seed", "3", "--episodes", "1"])
+    assert r.exit_code == 2 and "__seed3.pt" in " ".join(r.output.split())
+    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--episodes", "1"])  # quick, seed 0: found
+    assert r.exit_code == 0, r.output
+    doc = json.loads((tmp_path / "runs" / "tfp__TFP_ObjectSwap-v0__state__adaptive__quick__seed0" / "results.json")
+                     .read_text())
+    assert doc["agent"]["checkpoint_sha256"] == file_sha256(quick)
 
 
 def test_training_device_is_checked_and_recorded(demos, tmp_path):

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from tfp_bench.agents.configs import config_for
-from tfp_bench.agents.memory import LTCMemory, ltc_update
+from tfp_bench.agents.memory import MEMORIES, LTCMemory, ltc_update, memory_spec
 from tfp_bench.agents.model import MemoryPolicy
 
 D_X, D_H = 12, 16
@@ -92,10 +92,17 @@ def test_fixed_decay_tau_ignores_the_input():
     torch.testing.assert_close(a, b)
 
 
-@pytest.mark.parametrize("agent", ["tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive"])
-def test_reset_at_episode_boundaries(agent):
+STATEFUL = [name for name, spec in MEMORIES.items() if spec.stateful]
+
+
+def _policy(agent: str, obs_dim: int = 5, vocab: int = 4) -> MemoryPolicy:
     torch.manual_seed(0)
-    p = MemoryPolicy(config_for(agent, d_h=0 if agent == "reactive" else D_H, d_x=D_X), 5, 4)
+    return MemoryPolicy(config_for(agent, d_h=D_H if memory_spec(agent).stateful else 0, d_x=D_X), obs_dim, vocab)
+
+
+@pytest.mark.parametrize("agent", list(MEMORIES))
+def test_reset_at_episode_boundaries(agent):
+    p = _policy(agent)
     x = torch.randn(2, D_X)
     h = torch.randn(2, p.cfg.d_h)
     dt = torch.full((2, 1), 0.5)
@@ -103,16 +110,53 @@ def test_reset_at_episode_boundaries(agent):
     out = p.step_memory(x, h, dt, init)
     fresh = p.step_memory(x, torch.zeros_like(h), dt, torch.tensor([[False], [False]]))
     torch.testing.assert_close(out[0], fresh[0])
-    if agent != "reactive":
+    if memory_spec(agent).stateful:
         assert not torch.allclose(out[1], fresh[1])
 
 
-@pytest.mark.parametrize("agent", ["tfp", "gru", "s4d", "fixed-decay", "tfp-no-dt"])
+@pytest.mark.parametrize("agent", list(MEMORIES))
+def test_the_table_says_which_memories_read_dt(agent):
+    """``MemorySpec.uses_dt`` is behaviour: the belief changes with dt exactly when it says so."""
+    p = _policy(agent)
+    x, h = torch.randn(3, D_X), torch.randn(3, p.cfg.d_h)
+    no_init = torch.zeros(3, 1, dtype=torch.bool)
+    short = p.step_memory(x, h, torch.full((3, 1), 0.15), no_init)
+    long = p.step_memory(x, h, torch.full((3, 1), 0.5), no_init)
+    assert (not torch.allclose(short, long)) == memory_spec(agent).uses_dt
+    assert memory_spec(agent).stateful == (p.cfg.d_h > 0)
+
+
+def test_unknown_memory_lists_the_table():
+    with pytest.raises(ValueError, match=r"unknown memory 'lstm'; valid: tfp, tfp-no-dt, gru, s4d, s4d-dt"):
+        memory_spec("lstm")
+
+
+@pytest.mark.parametrize("agent", STATEFUL)
+def test_step_mode_equals_sequence_mode(agent):
+    p = _policy(agent)
+    g = _gen(3)
+    x = torch.randn(2, 5, D_X, generator=g)
+    dt = torch.rand(2, 5, 1, generator=g) * 0.5 + 0.15
+    is_init = torch.zeros(2, 5, 1, dtype=torch.bool)
+    is_init[1, 2] = True  # an episode boundary inside the sequence
+    valid = torch.ones(2, 5, dtype=torch.bool)
+    valid[0, 4] = False
+    h0 = torch.randn(2, D_H, generator=g)
+    hs, h_final = p.unroll(x, h0, dt, is_init, valid)
+    h = h0
+    for j in range(5):
+        h_new = p.step_memory(x[:, j], h, dt[:, j], is_init[:, j])
+        h = torch.where(valid[:, j:j + 1], h_new, h)
+        torch.testing.assert_close(hs[:, j], h)
+    torch.testing.assert_close(h_final, h)
+    torch.testing.assert_close(hs[0, 4], hs[0, 3])  # held on padding
+
+
+@pytest.mark.parametrize("agent", STATEFUL)
 def test_step_by_step_equals_the_batched_training_unroll(agent):
     from tfp_bench.training import _unroll
 
-    torch.manual_seed(0)
-    p = MemoryPolicy(config_for(agent, d_h=D_H, d_x=D_X), 6, 5)
+    p = _policy(agent, 6, 5)
 
     class FakeDemos:  # the tensors _unroll reads, laid out as a dataset would be
         obs = torch.randn(20, 6)

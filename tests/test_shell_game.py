@@ -18,20 +18,13 @@ from gymnasium.utils.env_checker import check_env
 import tfp_bench  # noqa: F401
 from tfp_bench.envs import expert_rng, make_expert
 
+from .conftest import simulator_ready
+
 ENV_ID = "TFP/ShellGameTouch-v0"
 
 
-def _maniskill_ready() -> tuple[bool, str]:
-    try:
-        import mani_skill  # noqa: F401
-    except ImportError:
-        return False, "mani-skill not installed (pip install -e '.[maniskill]')"
-    from tfp_bench.envs.shell_game.vulkan import vulkan_device
-    found, why = vulkan_device()
-    return found, why
-
-
-_READY, _WHY = _maniskill_ready()
+_READY, _WHY = simulator_ready("maniskill")
+pytestmark = pytest.mark.maniskill
 if not _READY:
     if os.environ.get("TFP_REQUIRE_MANISKILL") == "1":
         raise RuntimeError(f"TFP_REQUIRE_MANISKILL=1 but ManiSkill cannot run here: {_WHY}")

@@ -12,8 +12,8 @@ An agent is driven once per query by the executor's loop::
 see ``tfp_bench.executor``). Agents written outside this repository plug in through a
 Python entry point in the group ``tfp_bench.agents`` (``name = "pkg.module:Class"``) or
 directly as ``--agent pkg.module:Class``; the class is called with an ``AgentContext``.
-Learned agents batch internally (TensorDict modules); this interface is per-episode so
-that evaluation workers stay independent and resumable.
+The interface is per episode (batch 1), so that evaluation workers stay independent and
+resumable; the harness wraps an agent as a TensorDict module (``harness.AgentPolicy``).
 """
 
 from __future__ import annotations
@@ -96,43 +96,27 @@ class AgentError(ValueError):
     """An agent returned something the executor cannot run."""
 
 
-def check_chunk(agent_name: str, chunk: Any, horizon: int, action_dim: int) -> np.ndarray:
-    """``chunk`` as float64 (H, Da) or AgentError naming the agent and the problem."""
-    try:
-        arr = np.asarray(chunk, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise AgentError(f"agent {agent_name!r} returned a chunk that is not a numeric array "
-                         f"(expected shape ({horizon}, {action_dim})): {exc}") from exc
-    if arr.shape != (horizon, action_dim):
-        raise AgentError(f"agent {agent_name!r} returned a chunk of shape {arr.shape}; "
-                         f"expected (H, Da) = ({horizon}, {action_dim})")
-    if not np.isfinite(arr).all():
-        rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
-        raise AgentError(f"agent {agent_name!r} returned a chunk with NaN or inf in rows {rows}")
-    return arr
-
-
 # ------------------------------------------------------------------ registry
-_BUILTIN: dict[str, str] = {
+#: the scripted reference agents; the learned ones are one per row of
+#: ``tfp_bench.agents.memory.MEMORIES`` (``learned_agent_names``)
+SCRIPTED_AGENTS: dict[str, str] = {
     "oracle": "tfp_bench.agents.scripted:OracleAgent",
     "random": "tfp_bench.agents.scripted:RandomAgent",
-    "tfp": "tfp_bench.agents.learned:TFPAgent",
-    "tfp-no-dt": "tfp_bench.agents.learned:TFPNoDtAgent",
-    "gru": "tfp_bench.agents.learned:GRUAgent",
-    "s4d": "tfp_bench.agents.learned:S4DAgent",
-    "fixed-decay": "tfp_bench.agents.learned:FixedDecayAgent",
-    "reactive": "tfp_bench.agents.learned:ReactiveAgent",
 }
+LEARNED_AGENT = "tfp_bench.agents.learned:LearnedAgent"
 
 
-def register_builtin(name: str, target: str) -> None:
-    """Add a built-in agent (``module:Class``) under ``name``."""
-    _BUILTIN[name] = target
+def learned_agent_names() -> tuple[str, ...]:
+    """The built-in learned agents: one per memory of ``MEMORIES`` (imports torch)."""
+    from tfp_bench.agents.memory import MEMORIES
+
+    return tuple(MEMORIES)
 
 
 def available_agents() -> dict[str, str]:
-    """Agent name -> ``module:Class`` for built-ins and installed entry points."""
-    out = dict(_BUILTIN)
+    """Agent name -> what builds it (``module:Class``) for built-ins and installed entry points."""
+    out = dict(SCRIPTED_AGENTS)
+    out.update({name: f"{LEARNED_AGENT} (memory {name!r})" for name in learned_agent_names()})
     for ep in md.entry_points(group=ENTRY_POINT_GROUP):
         out.setdefault(ep.name, ep.value)
     return out
@@ -155,6 +139,10 @@ def _load(target: str) -> Callable[[AgentContext], Agent]:
 
 def resolve_agent(name: str) -> Callable[[AgentContext], Agent]:
     """The agent class for a registered name or a ``module:Class`` target."""
+    if name in learned_agent_names():
+        from tfp_bench.agents.learned import learned_agent_class
+
+        return learned_agent_class(name)
     agents = available_agents()
     if name in agents:
         return _load(agents[name])

@@ -7,7 +7,6 @@ hour of one CPU core per agent)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 
 @dataclass(frozen=True)
@@ -26,17 +25,19 @@ BUDGET_HELP = " | ".join(f"{k} ({b.describe()})" for k, b in BUDGETS.items())
 
 
 def get_budget(name: str) -> Budget:
+    """The budget of a name, or ValueError listing the valid ones."""
     if name not in BUDGETS:
         raise ValueError(f"unknown budget {name!r}; valid: {', '.join(BUDGETS)}")
     return BUDGETS[name]
 
 
-def budget_mismatch(ck: dict[str, Any], name: str, dataset_sha256: str | None) -> str | None:
-    """Why checkpoint ``ck`` was not trained with budget ``name`` (its steps, and its dataset
-    when the budget's dataset hash is known), or None when it was."""
+def budget_label(name: str, steps: int = 0) -> str:
+    """The budget part of a checkpoint's name: ``name``, or ``name-<steps>steps`` when
+    ``steps`` (0: the budget's own) overrides the budget's optimiser steps.
+
+    Example:
+        >>> budget_label("quick"), budget_label("quick", 6000), budget_label("quick", 150)
+        ('quick', 'quick', 'quick-150steps')
+    """
     b = get_budget(name)
-    steps = int(ck["train_config"]["steps"])
-    if steps == b.steps and (dataset_sha256 is None or ck["dataset_sha256"] == dataset_sha256):
-        return None
-    return (f"was trained for {steps} steps on dataset {ck['dataset_sha256'][:12]}, not with budget {name!r} "
-            f"({b.describe()})")
+    return name if steps in (0, b.steps) else f"{name}-{int(steps)}steps"

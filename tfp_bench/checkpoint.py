@@ -15,8 +15,17 @@ REQUIRED = ("format", "version", "agent", "policy_config", "env_id", "track", "s
 DEFAULT_DIR = Path("checkpoints")
 
 
-def default_path(agent: str, env_id: str, track: str) -> Path:
-    return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}.pt"
+def default_path(agent: str, env_id: str, track: str, budget: str = "quick", seed: int = 0) -> Path:
+    """Where ``train`` puts, and ``eval``/``run`` look for, the weights of one training run:
+    ``checkpoints/<env>__<track>__<agent>__<budget>__seed<seed>.pt``. ``budget`` is a budget
+    name, or ``<name>-<steps>steps`` when the optimiser steps were overridden
+    (``budgets.budget_label``).
+
+    Example:
+        >>> default_path("tfp", "TFP/ObjectSwap-v0", "state", "large", 0).name
+        'TFP_ObjectSwap-v0__state__tfp__large__seed0.pt'
+    """
+    return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}__{budget}__seed{int(seed)}.pt"
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:

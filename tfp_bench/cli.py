@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata as md
-import json
+import inspect
 import os
 import subprocess
 import sys
@@ -14,8 +14,11 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from tfp_bench.budgets import BUDGET_HELP, budget_mismatch, get_budget
+from tfp_bench.budgets import BUDGET_HELP, budget_label, get_budget
+from tfp_bench.evaluation import EvalConfig
+from tfp_bench.executor import SCHEDULES, ExecutorConfig
 from tfp_bench.progress import make_progress
+from tfp_bench.train_config import MODES, TrainConfig
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="tfp-bench: memory-dependent manipulation benchmarks.")
@@ -23,6 +26,11 @@ console = Console()
 
 DEFAULT_ENV = "TFP/ObjectSwap-v0"
 RUNS_DIR = Path("runs")
+# the CLI's defaults are the config dataclasses' defaults (one place for each)
+EXEC = ExecutorConfig()
+TRAIN = TrainConfig()
+EVAL_EPISODES = EvalConfig.__dataclass_fields__["episodes"].default
+DEFAULT_BUDGET = "quick"
 
 
 def _fail(msg: str) -> None:
@@ -30,9 +38,7 @@ def _fail(msg: str) -> None:
     raise typer.Exit(2)
 
 
-def _executor(schedule: str, horizon: int, e_min: int):
-    from tfp_bench.executor import ExecutorConfig
-
+def _executor(schedule: str, horizon: int = EXEC.horizon, e_min: int = EXEC.e_min) -> ExecutorConfig:
     try:
         return ExecutorConfig(schedule=schedule, horizon=horizon, e_min=e_min)
     except ValueError as exc:
@@ -56,19 +62,32 @@ def _results_table(doc: dict) -> Table:
     return table
 
 
-def _run_dir(agent: str, env_id: str, track: str, schedule: str) -> Path:
-    return RUNS_DIR / f"{agent.replace(':', '_')}__{env_id.replace('/', '_')}__{track}__{schedule}"
+def _is_learned(agent: str) -> bool:
+    from tfp_bench.agent import learned_agent_names
+
+    return agent in learned_agent_names()
 
 
-def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out, checkpoint=""):
-    from tfp_bench.evaluation import EvalConfig, evaluate, load_records
+def _run_dir(agent: str, env_id: str, track: str, schedule: str, budget: str = DEFAULT_BUDGET,
+             train_seed: int = TRAIN.seed) -> Path:
+    """``runs/<agent>__<env>__<track>__<schedule>``, plus ``__<budget>__seed<k>`` for a learned agent."""
+    name = f"{agent.replace(':', '_')}__{env_id.replace('/', '_')}__{track}__{schedule}"
+    if _is_learned(agent):
+        name += f"__{budget}__seed{train_seed}"
+    return RUNS_DIR / name
 
-    cfg_exec = _executor(schedule, horizon, e_min)
+
+def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: ExecutorConfig, workers: int,
+              out: str = "", checkpoint: str = "", budget: str = DEFAULT_BUDGET, train_seed: int = TRAIN.seed):
+    from tfp_bench.evaluation import evaluate, load_records
+
+    options: dict = {"checkpoint": checkpoint} if checkpoint else {}
+    if _is_learned(agent) and not checkpoint:
+        options = {"budget": budget, "train_seed": train_seed}
     try:
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
-                         executor=cfg_exec, workers=workers,
-                         agent_options={"checkpoint": checkpoint} if checkpoint else {})
-        out = Path(out) if out else _run_dir(agent, env_id, track, schedule)
+                         executor=executor, workers=workers, agent_options=options)
+        out = Path(out) if out else _run_dir(agent, env_id, track, executor.schedule, budget, train_seed)
         already = len(load_records(out))
         with make_progress(console) as prog:
             task = prog.add_task(f"eval {agent} on {env_id}", total=episodes, completed=min(already, episodes),
@@ -88,22 +107,29 @@ def _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers,
 
 
 EnvOpt = typer.Option(DEFAULT_ENV, "--env", help="environment id (see `tfp-bench list`)")
-TrackOpt = typer.Option("state", "--track", help="obs mode: state | rgb | state+rgb")
+TrackOpt = typer.Option("state", "--track", help="obs mode (see `tfp-bench list`): state | rgb | state+rgb")
 DeviceOpt = typer.Option("auto", "--device", help="training device: auto (CUDA when present) | cpu | cuda | cuda:N")
-SchedOpt = typer.Option("adaptive", "--schedule", help="executor schedule: full | adaptive | random | jitter")
+SchedOpt = typer.Option(EXEC.schedule, "--schedule", help=f"executor schedule: {' | '.join(SCHEDULES)}")
+EpisodesOpt = typer.Option(EVAL_EPISODES, min=1, help=f"test episodes (the protocol needs {EVAL_EPISODES})")
+BudgetOpt = typer.Option(DEFAULT_BUDGET, help=f"training budget of a learned agent: {BUDGET_HELP}")
+TrainSeedOpt = typer.Option(TRAIN.seed, "--train-seed", help="training seed of a learned agent's checkpoint")
 
 
 @app.command("eval")
 def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.module:Class"),
           env_id: str = EnvOpt, track: str = TrackOpt,
-          episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
-          schedule: str = SchedOpt, horizon: int = typer.Option(10, min=1, help="chunk horizon H"),
-          e_min: int = typer.Option(3, min=1, help="fewest executed actions per query"),
-          workers: int = typer.Option(1, min=1, help="worker processes"),
-          checkpoint: str = typer.Option("", help="weights of a learned agent (default checkpoints/...)"),
-          out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>)")) -> None:
+          episodes: int = EpisodesOpt,
+          schedule: str = SchedOpt, horizon: int = typer.Option(EXEC.horizon, min=1, help="chunk horizon H"),
+          e_min: int = typer.Option(EXEC.e_min, min=1, help="fewest executed actions per query"),
+          workers: int = typer.Option(EvalConfig.__dataclass_fields__["workers"].default, min=1,
+                                      help="worker processes"),
+          checkpoint: str = typer.Option("", help="weights of a learned agent (default: the checkpoint that "
+                                         "`tfp-bench train` wrote for --budget and --train-seed)"),
+          budget: str = BudgetOpt, train_seed: int = TrainSeedOpt,
+          out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>...)")) -> None:
     """Evaluate an agent on the protocol's test seeds; resumable; writes results.json."""
-    _evaluate(env_id, agent, track, episodes, schedule, horizon, e_min, workers, out, checkpoint)
+    _evaluate(env_id, agent, track, episodes, _executor(schedule, horizon, e_min), workers, out, checkpoint,
+              budget, train_seed)
 
 
 def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
@@ -113,7 +139,7 @@ def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
 def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) -> dict:
     from tfp_bench.dataset import collect
 
-    cfg_exec = _executor(schedule, 10, 3)
+    cfg_exec = _executor(schedule)
     try:
         with make_progress(console) as prog:
             task = prog.add_task(f"collect {env_id}", total=episodes, status="")
@@ -127,7 +153,7 @@ def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) 
 
 
 def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: int, device: str = "auto") -> Path:
-    from tfp_bench.training import TrainConfig, train
+    from tfp_bench.training import train
 
     try:
         cfg = TrainConfig(steps=steps, mode=mode, seed=seed, log_every=max(1, min(100, steps // 20)))
@@ -141,44 +167,30 @@ def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: in
     return path
 
 
-LEARNED = ("tfp", "tfp-no-dt", "gru", "s4d", "fixed-decay", "reactive")
-
-
 def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Path, steps: int = 0,
-                       mode: str = "eatb", seed: int = 0, device: str = "auto") -> Path:
+                       mode: str = TRAIN.mode, seed: int = TRAIN.seed, device: str = "auto") -> Path:
     """Collect the budget's demos if they are missing, then train ``agent`` into ``out``."""
-    try:
-        b = get_budget(budget)
-    except ValueError as exc:
-        _fail(str(exc))
-    data = _dataset_dir(env_id, track, "adaptive", b.demos)
+    b = get_budget(budget)
+    data = _dataset_dir(env_id, track, EXEC.schedule, b.demos)
     if not (data / "meta.json").exists():
-        _collect(env_id, b.demos, track, "adaptive", data)
+        _collect(env_id, b.demos, track, EXEC.schedule, data)
     return _train(agent, data, out, steps or b.steps, mode, seed, device)
 
 
-def _check_device(device: str) -> None:
+def _check_training_args(agent: str, env_id: str, track: str, budget: str, device: str) -> None:
+    """Fail before any collection or training starts when an argument is wrong."""
+    from tfp_bench.agent import learned_agent_names
+    from tfp_bench.envs import check_obs_mode
     from tfp_bench.training import resolve_device
 
+    if agent not in learned_agent_names():
+        _fail(f"unknown agent {agent!r} for training; valid: {', '.join(learned_agent_names())}")
     try:
+        check_obs_mode(env_id, track)
+        get_budget(budget)
         resolve_device(device)
     except ValueError as exc:
         _fail(str(exc))
-
-
-def _check_budget(ck_path: Path, env_id: str, track: str, budget: str) -> None:
-    """Fail unless the checkpoint was trained with the budget (see ``budget_mismatch``)."""
-    from tfp_bench.checkpoint import load_checkpoint
-
-    try:
-        meta = _dataset_dir(env_id, track, "adaptive", get_budget(budget).demos) / "meta.json"
-        ck = load_checkpoint(ck_path, env_id=env_id, track=track)
-        why = budget_mismatch(ck, budget, json.loads(meta.read_text())["sha256"] if meta.exists() else None)
-    except ValueError as exc:
-        _fail(str(exc))
-    if why:
-        _fail(f"{ck_path} {why}; delete it to retrain, or train elsewhere with `tfp-bench train --budget ... "
-              "--out PATH` and evaluate with `tfp-bench eval --checkpoint PATH`")
 
 
 def _set_aside(run_dir: Path) -> None:
@@ -194,46 +206,44 @@ def _set_aside(run_dir: Path) -> None:
 
 
 @app.command("train")
-def train_(agent: str = typer.Option(..., "--agent", help=f"one of {', '.join(LEARNED)}"),
+def train_(agent: str = typer.Option(..., "--agent", help="a learned agent (see `tfp-bench list`)"),
            env_id: str = EnvOpt, track: str = TrackOpt,
-           budget: str = typer.Option("quick", help=BUDGET_HELP),
+           budget: str = BudgetOpt,
            steps: int = typer.Option(0, min=0, help="override the budget's optimiser steps"),
-           mode: str = typer.Option("eatb", help="eatb | shuffled | full-episode"),
-           seed: int = typer.Option(0, help="training seed"),
+           mode: str = typer.Option(TRAIN.mode, help=" | ".join(MODES)),
+           seed: int = typer.Option(TRAIN.seed, help="training seed"),
            device: str = DeviceOpt,
-           out: str = typer.Option("", help="checkpoint path (default checkpoints/<env>__<track>__<agent>.pt)")) -> None:
+           out: str = typer.Option("", help="checkpoint path (default checkpoints/<env>__<track>__<agent>__<budget>"
+                                   "__seed<seed>.pt, where eval and run look for it)")) -> None:
     """Train a memory agent by imitation on the scripted expert's demos (collected if missing)."""
     from tfp_bench.checkpoint import default_path
 
-    if agent not in LEARNED:
-        _fail(f"unknown agent {agent!r} for training; valid: {', '.join(LEARNED)}")
-    _check_device(device)
-    _train_with_budget(agent, env_id, track, budget, Path(out) if out else default_path(agent, env_id, track),
-                       steps, mode, seed, device)
+    _check_training_args(agent, env_id, track, budget, device)
+    path = Path(out) if out else default_path(agent, env_id, track, budget_label(budget, steps), seed)
+    _train_with_budget(agent, env_id, track, budget, path, steps, mode, seed, device)
 
 
 @app.command("run")
 def run(agent: str = typer.Option("oracle", "--agent", help="agent name or package.module:Class"),
         env_id: str = EnvOpt, track: str = TrackOpt,
-        episodes: int = typer.Option(100, min=1, help="test episodes (the protocol needs 100)"),
+        episodes: int = EpisodesOpt,
         schedule: str = SchedOpt, workers: int = typer.Option(2, min=1, help="worker processes"),
-        budget: str = typer.Option("", help=f"training budget for learned agents (default quick): {BUDGET_HELP}; "
-                                   "given explicitly, an existing checkpoint must have been trained with it"),
+        budget: str = BudgetOpt, train_seed: int = TrainSeedOpt,
         device: str = DeviceOpt,
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
     """Collect demos and train if needed (learned agents), evaluate, write results, update the leaderboard."""
     from tfp_bench.checkpoint import default_path
     from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
 
-    if agent in LEARNED:
-        _check_device(device)
-        ck_path = default_path(agent, env_id, track)
+    executor = _executor(schedule)
+    if _is_learned(agent):
+        _check_training_args(agent, env_id, track, budget, device)
+        ck_path = default_path(agent, env_id, track, budget, train_seed)
         if not ck_path.exists():
-            _train_with_budget(agent, env_id, track, budget or "quick", ck_path, device=device)
-            _set_aside(_run_dir(agent, env_id, track, schedule))  # its episodes came from another checkpoint
-        elif budget:
-            _check_budget(ck_path, env_id, track, budget)
-    doc, out = _evaluate(env_id, agent, track, episodes, schedule, 10, 3, workers, "")
+            _train_with_budget(agent, env_id, track, budget, ck_path, seed=train_seed, device=device)
+            # a run folder left from an earlier checkpoint at this path holds other episodes
+            _set_aside(_run_dir(agent, env_id, track, schedule, budget, train_seed))
+    doc, out = _evaluate(env_id, agent, track, episodes, executor, workers, budget=budget, train_seed=train_seed)
     root = Path(leaderboard_dir) if leaderboard_dir else DEFAULT_DIR
     try:
         dest = submit(out / "results.json", root)
@@ -293,25 +303,45 @@ def submit_(results: str = typer.Argument(..., help="path of a results.json"),
 
 @app.command("list")
 def list_() -> None:
-    """List environments, agents and executor schedules."""
+    """List environments, agents (with their memories) and executor schedules."""
     from tfp_bench.agent import available_agents
-    from tfp_bench.envs import ENV_IDS, MAX_EPISODE_STEPS
-    from tfp_bench.envs.a1.base import OBS_MODES
-    from tfp_bench.executor import SCHEDULES
+    from tfp_bench.agents.memory import MEMORIES
+    from tfp_bench.envs import TASKS
 
-    table = Table(title="environments")
-    for col in ("id", "max steps", "obs modes"):
-        table.add_column(col)
-    for env_id in ENV_IDS:
-        table.add_row(env_id, str(MAX_EPISODE_STEPS[env_id]), ", ".join(OBS_MODES))
+    table = Table(title="environments (`tfp-bench describe ID` prints a task's description)")
+    for col in ("id", "simulator", "max steps", "action", "obs modes"):
+        table.add_column(col, no_wrap=col == "id", overflow="fold")
+    for spec in TASKS.values():
+        table.add_row(spec.id, spec.simulator, str(spec.max_episode_steps), spec.action_kind, ", ".join(spec.obs_modes))
     console.print(table)
     agents = Table(title="agents")
-    agents.add_column("name")
-    agents.add_column("class")
+    for col in ("name", "built by", "memory"):
+        agents.add_column(col, no_wrap=col == "name", overflow="fold")
     for name, target in sorted(available_agents().items()):
-        agents.add_row(name, target)
+        mem = MEMORIES.get(name)
+        agents.add_row(name, escape(target), "" if mem is None else
+                       f"{mem.summary} ({'reads dt' if mem.uses_dt else 'ignores dt'})")
     console.print(agents)
     console.print(f"schedules: {', '.join(SCHEDULES)}")
+
+
+@app.command("describe")
+def describe(env_id: str = typer.Argument(..., help="environment id (see `tfp-bench list`)")) -> None:
+    """Print a task's description: its class docstring (task, randomizations, success, memory)."""
+    from tfp_bench.envs import SIMULATORS, task_spec
+
+    try:
+        spec = task_spec(env_id)
+        cls = spec.env_class()
+    except ValueError as exc:
+        _fail(str(exc))
+    except ImportError as exc:
+        extra = SIMULATORS[spec.simulator].extra
+        _fail(f"{env_id} needs the {spec.simulator} simulator ({exc})"
+              + (f"; pip install -e '.[{extra}]'" if extra else ""))
+    print(f"{spec.id}  ({spec.simulator}; {spec.max_episode_steps} steps; obs modes {', '.join(spec.obs_modes)}; "
+          f"{spec.entry_point})\n")
+    print(inspect.getdoc(cls) or "(no docstring)")
 
 
 def _probe(code: str) -> tuple[bool, str]:

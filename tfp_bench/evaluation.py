@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tfp_bench.envs import check_obs_mode
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.io import write_json_atomic
 from tfp_bench.protocol import test_seeds
@@ -47,6 +48,7 @@ class EvalConfig:
     agent_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        check_obs_mode(self.env_id, self.track)  # unknown env ids and tracks fail before anything runs
         if self.episodes < 1:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
         if self.workers < 1:

@@ -37,8 +37,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from tfp_bench.protocol import EXECUTOR_STREAM, stream
+
 SCHEDULES: tuple[str, ...] = ("full", "adaptive", "random", "jitter")
-EXECUTOR_STREAM = 11  # keeps the executor's random stream apart from the env's
 
 
 @dataclass(frozen=True)
@@ -163,6 +164,35 @@ def schedule_stats(dts: list[float]) -> dict[str, float]:
     return {"queries": int(len(a)), "dt_mean": mean, "dt_std": std, "dt_cv": std / mean if mean > 0 else 0.0}
 
 
+def check_chunk(chunk: Any, horizon: int, action_dim: int, source: str = "action chunk",
+                error: type[ValueError] = ValueError) -> np.ndarray:
+    """``chunk`` as a real-valued (H, Da) array with finite entries, or ``error`` saying
+    what came instead (``source`` names who produced it, e.g. an agent). The one check of
+    a chunk: the executor runs it on every step, the harness on every agent's output.
+
+    Example:
+        >>> check_chunk([[0.0, 1.0]] * 3, 3, 2).shape
+        (3, 2)
+        >>> check_chunk(np.zeros((2, 2)), 3, 2)
+        Traceback (most recent call last):
+        ...
+        ValueError: action chunk must have shape (H, Da) = (3, 2), got (2, 2)
+    """
+    want = (horizon, action_dim)
+    try:
+        arr = np.asarray(chunk)
+    except (TypeError, ValueError) as exc:  # ragged lists, objects that are not array-like
+        raise error(f"{source} must be a numeric array of shape (H, Da) = {want}: {exc}") from exc
+    if arr.dtype.kind not in "fiu":
+        raise error(f"{source} must be a real-valued array of shape (H, Da) = {want}, got dtype {arr.dtype}")
+    if arr.shape != want:
+        raise error(f"{source} must have shape (H, Da) = {want}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
+        raise error(f"{source} contains NaN or inf in rows {rows}")
+    return arr
+
+
 class ChunkExecutor(gym.Wrapper):
     """Steps a whole action chunk (H, Da) per ``step`` through a prefix schedule.
 
@@ -180,7 +210,7 @@ class ChunkExecutor(gym.Wrapper):
         >>> obs, info = env.reset(seed=0)
         >>> chunk = np.tile(np.concatenate([env.unwrapped.home_qpos, [0.0]]), (10, 1))
         >>> obs, r, term, trunc, info = env.step(chunk)
-        >>> info["executed"], round(float(obs["dt"][0]), 3)
+        >>> int(info["executed"]), round(float(obs["dt"][0]), 3)
         (10, 0.5)
     """
 
@@ -210,7 +240,7 @@ class ChunkExecutor(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        ss = np.random.SeedSequence([int(seed), EXECUTOR_STREAM]) if seed is not None else None
+        ss = stream(seed, EXECUTOR_STREAM) if seed is not None else None
         self._rng = np.random.default_rng(ss)
         self._prev = None
         self.episode_schedule = []
@@ -228,16 +258,8 @@ class ChunkExecutor(gym.Wrapper):
         return info
 
     def validate_chunk(self, chunk: Any) -> np.ndarray:
-        arr = np.asarray(chunk)
-        want = (self.config.horizon, self.action_dim)
-        if arr.dtype.kind not in "fiu":
-            raise ValueError(f"action chunk must be a real-valued array of shape {want}, got dtype {arr.dtype}")
-        if arr.shape != want:
-            raise ValueError(f"action chunk must have shape {want} (H, Da), got {arr.shape}")
-        if not np.isfinite(arr).all():
-            rows = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
-            raise ValueError(f"action chunk contains NaN or inf in rows {rows}")
-        return arr
+        """``chunk`` as an (H, Da) array, or ValueError (see :func:`check_chunk`)."""
+        return check_chunk(chunk, self.config.horizon, self.action_dim)
 
     def step(self, chunk):
         chunk = self.validate_chunk(chunk)

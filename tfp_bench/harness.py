@@ -23,10 +23,9 @@ from torchrl.envs import GymWrapper, InitTracker, TransformedEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
 import tfp_bench  # noqa: F401  (registers the envs)
-from tfp_bench.agent import Agent, AgentContext, check_chunk, make_agent
-from tfp_bench.envs import check_env_id
-from tfp_bench.envs.a1.base import OBS_MODES
-from tfp_bench.executor import ChunkExecutor, ExecutorConfig, schedule_stats
+from tfp_bench.agent import Agent, AgentContext, AgentError, make_agent
+from tfp_bench.envs import check_obs_mode
+from tfp_bench.executor import ChunkExecutor, ExecutorConfig, check_chunk, schedule_stats
 
 INFO_SPEC = Composite(
     executed=Unbounded(shape=(), dtype=torch.int64),
@@ -36,16 +35,9 @@ INFO_SPEC = Composite(
 )
 
 
-def check_obs_mode(obs_mode: str) -> str:
-    if obs_mode not in OBS_MODES:
-        raise ValueError(f"unknown track/obs_mode {obs_mode!r}; valid: {', '.join(OBS_MODES)}")
-    return obs_mode
-
-
 def make_env(env_id: str, obs_mode: str, executor: ExecutorConfig) -> tuple[TransformedEnv, ChunkExecutor]:
     """The TorchRL env (one step = one query) and the executor wrapper inside it."""
-    check_env_id(env_id)
-    check_obs_mode(obs_mode)
+    check_obs_mode(env_id, obs_mode)  # an unknown env id fails here too, listing the valid ones
     chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode), executor)
     base = GymWrapper(chunked)
     base.set_info_dict_reader(default_info_dict_reader(list(INFO_SPEC.keys()), spec=INFO_SPEC))
@@ -86,7 +78,8 @@ class AgentPolicy(TensorDictModuleBase):
         instruction = instruction if isinstance(instruction, str) else str(getattr(instruction, "data", instruction))
         obs["instruction"] = instruction
         dt = float(td.get("dt").item())
-        chunk = check_chunk(self.agent.name, self.agent.act(obs, dt, instruction), self.horizon, self.action_dim)
+        chunk = check_chunk(self.agent.act(obs, dt, instruction), self.horizon, self.action_dim,
+                            source=f"the chunk returned by agent {self.agent.name!r}", error=AgentError)
         td.set("action", torch.as_tensor(chunk, dtype=torch.float32))
         mem = self.agent.memory_state()
         if mem is not None:

@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from tfp_bench.envs.a1.base import OBS_MODES
+from tfp_bench.envs import TRACKS
 from tfp_bench.io import write_json_atomic, write_text_atomic
 from tfp_bench.validation import PROTOCOL_EPISODES, validate_results
 
@@ -53,7 +53,7 @@ def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int = PROTO
 
 def entry_paths(root: Path = DEFAULT_DIR) -> list[Path]:
     """The entry files under ``<track>/<env>/``, sorted; other folders (``diagnostics/``) are not entries."""
-    return sorted(q for track in OBS_MODES for q in (root / track).glob("*/*.json"))
+    return sorted(q for track in TRACKS for q in (root / track).glob("*/*.json"))
 
 
 def load_entries(root: Path = DEFAULT_DIR) -> list[dict[str, Any]]:

@@ -1,14 +1,28 @@
-"""The evaluation protocol's seed lists: training and test seeds never overlap.
+"""The evaluation protocol: seed lists (training and test seeds never overlap) and the
+random streams derived from an episode seed.
 
 Demonstrations are collected from ``train_seeds``; every evaluation uses
 ``test_seeds`` in order. Seeds are integers passed to ``env.reset(seed=...)``.
+
+Every source of randomness in an episode other than the env's own (which Gymnasium
+seeds from ``reset(seed=...)``) draws from its own stream of the episode seed,
+``SeedSequence([seed, STREAM])``, so that none of them shifts another: the scripted
+expert's speed and pause variation, the executor's ``random``/``jitter`` prefixes, the
+random agent's actions and a learned agent's flow-sampling noise.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 TRAIN_SEED_START = 0
 TEST_SEED_START = 1_000_000  # far above any training seed count we will ever collect
 MAX_TRAIN_SEEDS = TEST_SEED_START - TRAIN_SEED_START
+
+EXPERT_STREAM = 7      # scripted experts (``tfp_bench.envs.expert_rng``)
+EXECUTOR_STREAM = 11   # the executor's random and jitter schedules
+RANDOM_AGENT_STREAM = 13  # the seeded random agent
+SAMPLE_STREAM = 17     # a learned agent's flow-sampling noise
 
 
 def train_seeds(n: int) -> list[int]:
@@ -23,3 +37,15 @@ def test_seeds(n: int) -> list[int]:
     if n < 1:
         raise ValueError(f"number of test seeds must be >= 1, got {n}")
     return list(range(TEST_SEED_START, TEST_SEED_START + n))
+
+
+def stream(seed: int, stream_id: int) -> np.random.SeedSequence:
+    """The seed sequence of one random stream of an episode seed.
+
+    Example:
+        >>> a = np.random.default_rng(stream(5, EXPERT_STREAM)).integers(1000, size=3)
+        >>> b = np.random.default_rng(stream(5, EXPERT_STREAM)).integers(1000, size=3)
+        >>> bool((a == b).all()), bool((a == np.random.default_rng(stream(5, SAMPLE_STREAM)).integers(1000, size=3)).all())
+        (True, False)
+    """
+    return np.random.SeedSequence([int(seed), int(stream_id)])

@@ -1,5 +1,4 @@
-"""The versioned ``results.json`` schema: building a results file from episode records,
-and comparing two results.
+"""The versioned ``results.json`` schema: building a results file from episode records.
 
 Schema ``tfp-bench/results`` version 1 (top-level keys):
   ``schema``, ``schema_version``; ``env`` {id, version, max_episode_steps}; ``track``
@@ -26,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from tfp_bench.io import canonical_json
-from tfp_bench.stats import Interval, difference_interval, wilson_interval
+from tfp_bench.stats import wilson_interval
 
 SCHEMA = "tfp-bench/results"
 SCHEMA_VERSION = 1
@@ -110,9 +109,3 @@ def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name
                     "cpu_count": os.cpu_count()},
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
-
-
-def compare(results: dict[str, Any], baseline: dict[str, Any]) -> Interval:
-    """Difference in success rate (results - baseline) with a two-proportion 95% interval."""
-    a, b = results["summary"], baseline["summary"]
-    return difference_interval(a["successes"], a["episodes"], b["successes"], b["episodes"])

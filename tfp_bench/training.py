@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -32,46 +32,8 @@ from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, toke
 from tfp_bench.agents.model import MemoryPolicy
 from tfp_bench.checkpoint import save_checkpoint
 from tfp_bench.dataset import load_dataset
-from tfp_bench.envs import ACTION_KIND
-
-MODES: tuple[str, ...] = ("eatb", "shuffled", "full-episode")
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Training settings.
-
-    Attributes:
-        steps: optimiser steps.
-        batch_episodes: B, active episodes per step.
-        unroll: K, consecutive chunks per episode per step.
-        lr: AdamW learning rate (cosine-decayed to 10%).
-        weight_decay: AdamW weight decay.
-        grad_clip: gradient-norm clip.
-        mode: one of ``MODES``.
-        seed: seeds parameters, episode sampling and flow noise.
-        log_every: steps between log entries.
-    """
-
-    steps: int = 3000
-    batch_episodes: int = 32
-    unroll: int = 8
-    lr: float = 5e-4
-    weight_decay: float = 1e-4
-    grad_clip: float = 1.0
-    mode: str = "eatb"
-    seed: int = 0
-    log_every: int = 100
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"TrainConfig.mode: unknown {self.mode!r}; valid: {', '.join(MODES)}")
-        for name in ("steps", "batch_episodes", "unroll", "log_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.lr <= 0:
-            raise ValueError(f"TrainConfig.lr must be > 0, got {self.lr}")
-
+from tfp_bench.envs import task_spec
+from tfp_bench.train_config import TrainConfig
 
 class Demos:
     """A dataset as flat training tensors plus episode boundaries."""
@@ -118,8 +80,8 @@ def resolve_device(name: str = "auto") -> torch.device:
 
 def env_policy_defaults(env_id: str, action_dim: int) -> dict[str, Any]:
     """Policy settings a task implies: its action size, and relative chunks only where
-    actions are absolute joint targets (``ACTION_KIND``)."""
-    kind = ACTION_KIND.get(env_id, "joint_position")
+    actions are absolute joint targets (the task's ``action_kind``)."""
+    kind = task_spec(env_id).action_kind
     return {"action_dim": int(action_dim), "relative_actions": kind == "joint_position"}
 
 
@@ -160,19 +122,15 @@ class EATBSampler:
 
 def _unroll(policy: MemoryPolicy, demos: Demos, idx: torch.Tensor, valid: torch.Tensor,
             h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Encode rows idx (B, T) and run the memory over T on the policy's device; returns x,
-    h per step, final h."""
+    """Encode dataset rows idx (B, T) on the policy's device and run the memory over them
+    (``MemoryPolicy.unroll``); returns x (B, T, Dx), h per step (B, T, Dh), final h."""
     dev = policy.obs_mean.device
     b, t = idx.shape
     flat = idx.reshape(-1)
     imgs = [img.to(dev) for img in demos.images_at(flat)] if demos.images else None
     x = policy.encode(demos.obs[flat].to(dev), demos.tokens[flat].to(dev), imgs).view(b, t, -1)
-    h, hs, valid = h0.to(dev), [], valid.to(dev)
-    for j in range(t):
-        h_new = policy.step_memory(x[:, j], h, demos.dt[idx[:, j]].to(dev), demos.is_init[idx[:, j]].to(dev))
-        h = torch.where(valid[:, j:j + 1], h_new, h)
-        hs.append(h)
-    return x, torch.stack(hs, 1), h
+    hs, h = policy.unroll(x, h0.to(dev), demos.dt[idx].to(dev), demos.is_init[idx].to(dev), valid.to(dev))
+    return x, hs, h
 
 
 def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = TrainConfig(),
@@ -241,11 +199,3 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
         "obs_dim": int(demos.obs.shape[1]), "vocab": demos.vocab,
         "state_dict": {k: v.cpu() for k, v in policy.state_dict().items()}, "device": str(dev),
         "dataset_sha256": demos.meta["sha256"], "train_config": asdict(cfg), "log": log})
-
-
-def build_policy(ck: dict[str, Any]) -> MemoryPolicy:
-    """The policy of a loaded checkpoint, in eval mode."""
-    pcfg = PolicyConfig(**ck["policy_config"])
-    policy = MemoryPolicy(pcfg, ck["obs_dim"], len(ck["vocab"]), len(ck["camera_keys"]))
-    policy.load_state_dict(ck["state_dict"])
-    return policy.eval()

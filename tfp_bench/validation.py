@@ -6,8 +6,7 @@ import math
 import re
 from typing import Any
 
-from tfp_bench.envs import ENV_IDS
-from tfp_bench.envs.a1.base import OBS_MODES
+from tfp_bench.envs import ENV_IDS, TASKS, TRACKS
 from tfp_bench.executor import SCHEDULES
 from tfp_bench.protocol import test_seeds
 from tfp_bench.results import (EPISODE_FIELDS, FAILURE_TAGS, OPTIONAL_EPISODE_FIELDS, SCHEMA, SCHEMA_VERSION,
@@ -49,8 +48,10 @@ def validate_results(doc: Any, min_episodes: int = PROTOCOL_EPISODES) -> list[st
     if env_id and version and not env_id.endswith("-" + version):
         p.append(f"env.version: {version!r} does not match env.id {env_id!r}")
     track = _get(doc, "track", p, str)
-    if track is not None and track not in OBS_MODES:
-        p.append(f"track: expected one of {', '.join(OBS_MODES)}, got {track!r}")
+    modes = TASKS[env_id].obs_modes if env_id in TASKS else TRACKS
+    if track is not None and track not in modes:
+        p.append(f"track: expected one of {', '.join(modes)}" + (f" for {env_id}" if env_id in TASKS else "")
+                 + f", got {track!r}")
     name = _get(doc, "agent.name", p, str)
     if name is not None and not name.strip():
         p.append("agent.name: empty")

@@ -27,11 +27,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from ..spaces import INSTRUCTION_CHARSET, INSTRUCTION_MAX_LEN, instruction_space, validate_box_action
+from ..registry import SIMULATORS
+from ..spaces import instruction_space, validate_box_action
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
 from .scene import HOME_QPOS, build_scene_xml
 
-OBS_MODES: tuple[str, ...] = ("state", "rgb", "state+rgb")
+OBS_MODES: tuple[str, ...] = SIMULATORS["mujoco"].obs_modes
 CAMERAS: tuple[str, ...] = ("front", "wrist")
 N_ARM: int = 6
 ACTION_DIM: int = N_ARM + 1
@@ -93,14 +94,25 @@ class A1EnvConfig:
 
 
 class A1TaskEnv(gym.Env):
-    """Base class of the A1 tasks (Gymnasium 1.x API).
+    """Base class of the A1 tasks (Gymnasium 1.x API): what every A1 task shares.
+
+    Robot: a Galaxea-A1-like 6-joint arm built from primitives with the vendor URDF's
+    joint frames, limits, efforts and masses (``arm.py``), a two-finger parallel gripper
+    (0-30 mm per finger), driven by position actuators; a static ``front`` camera
+    (``scene.py``) and a 100 deg ``wrist`` camera (``arm.py``).
+
+    Timing: control at 20 Hz (``control_dt = 0.05`` s), physics ``physics_dt = 0.0025`` s
+    (20 substeps per control step). Both are constructor arguments; ``control_dt`` must be
+    a whole multiple of ``physics_dt`` (ValueError otherwise). A reset puts the arm at home
+    plus uniform joint noise (``A1EnvConfig.home_noise``), lets the task place its
+    objects, then simulates ``settle_steps`` control steps so the objects come to rest.
 
     Action (7,) float: absolute joint-position targets for the six arm joints (radians,
     within the joint limits) and a gripper command in [0, 1] (0 = fully open, 30 mm per
     finger; 1 = fully closed). Values outside the bounds are clipped to them; an action of
-    the wrong shape or dtype, or with NaN/inf, raises ValueError.
+    the wrong shape or dtype, or with NaN/inf, raises ValueError naming the action space.
 
-    Observation (dict):
+    Observation (dict; ``obs_mode`` is ``state``, ``rgb`` or ``state+rgb``):
         ``proprio`` (7,): arm joint positions (6) and mean finger opening in metres (1).
         Joint velocities are left out on purpose: an arm settling after reset moves at a
         different (tiny) speed than one at rest after finishing, a cue that would tell
@@ -108,10 +120,26 @@ class A1TaskEnv(gym.Env):
         ``objects`` (N_obj, 8), state modes: per visible object position (3), quaternion
         (w, x, y, z) (4) and a visibility flag (1); occluded rows are zero.
         ``fixtures`` (N_fix, 4), state modes: fixture position (3) and yaw (1).
-        ``front_rgb``, ``wrist_rgb`` (H, W, 3) uint8, rgb modes.
-        ``instruction``: the task's language instruction (every mode).
-    Privileged ground truth (stage, events, object poses, success, failure tag) is only
-    in ``info``.
+        ``front_rgb``, ``wrist_rgb`` (H, W, 3) uint8, rgb modes (128 x 128 by default,
+        ``image_size=(H, W)``).
+        ``instruction``: the task's language instruction, a ``gymnasium.spaces.Text``
+        (every mode).
+    No step counter, stage, count or velocity is observed.
+
+    Reward: 1.0 on every step where the task's success condition holds, else 0.0.
+    Episodes never terminate early (``terminated`` is always False): they end at the
+    registered time limit and success is read at the last step. If the physics diverges
+    (MuJoCo's bad-acceleration warning, a non-finite state, or a speed above 1e3), the step
+    restores the last good state and truncates, with ``info["physics_unstable"] = True``.
+
+    ``info`` (privileged ground truth, only here, never in the observation): the task's
+    ``success``, ``stage``, ``events``, ``object_poses`` and ``failure_tag`` (Stage,
+    Repeat, Target or Exec, or None on success; each task's docstring says what they mean
+    there), plus ``physics_unstable``, ``elapsed_steps`` and ``arm_at_home``.
+
+    Scripted experts: ``envs/<task>_expert.py`` on the shared motion planner of
+    ``expert.py`` (privileged state, damped-least-squares IK, straight Cartesian segments
+    with minimum-jerk timing, seeded speed and pause variation).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}

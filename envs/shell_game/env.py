@@ -1,22 +1,20 @@
 """TFP/ShellGameTouch-v0 as a standard single-env Gymnasium env with numpy observations.
 
-It owns one ManiSkill ``ShellGameTouchTask`` (``num_envs=1``, CPU PhysX by default) built
-once; every reset re-poses objects. The task's facts are in ``task.py``.
+It owns one ManiSkill ``ShellGameTouchTask`` (``task.py``; ``num_envs=1``, CPU PhysX by
+default). By default every reset rebuilds the PhysX/SAPIEN scene
+(``rebuild_on_reset=True``, ManiSkill's ``reconfiguration_freq=1``);
+``rebuild_on_reset=False`` only re-poses the objects (see ``ShellGameConfig``). The
+task's facts are in the ``ShellGameTouchEnv`` docstring below (``tfp-bench describe
+TFP/ShellGameTouch-v0`` prints it).
 
-Observation (a ``spaces.Dict``; ``instruction`` is a ``spaces.Text`` in every mode):
-  - ``state``: ``proprio`` (18,) Panda qpos (9) and qvel (9); ``tcp_pose`` (7,) position
-    and wxyz quaternion; ``mugs`` (3, 7) the three mug poses (zeros while they are out of
-    the scene, steps 0-4); ``ball`` (3,) the ball's position while it is visible, zeros
-    after; ``ball_visible`` (1,) 1.0 while the ball is visible.
-  - ``rgb``: ``proprio``, ``tcp_pose``, ``base_rgb`` and ``hand_rgb`` (128, 128, 3) uint8.
-  - ``state+rgb``: both.
-The oracle index is never observed; ``info`` carries it (``oracle_info``) with the events
-``ball_hidden``, ``touched`` and the A1 tasks' ``success`` / ``stage`` / ``failure_tag``.
+Batched / GPU: ``import tfp_bench.envs.shell_game.task`` registers the ManiSkill task as
+``TFP-ShellGameTouch-v0`` for ``gym.make("TFP-ShellGameTouch-v0", num_envs=N,
+sim_backend="physx_cuda")``. It is written batched like every ManiSkill task (batched envs
+keep one scene instead of rebuilding it); it has not been run on a GPU here.
 
-Action: the task's controller (default ``pd_ee_target_delta_pos``: a TCP position step
-of up to 0.1 m per control step along each axis, normalised to [-1, 1], plus the gripper
-in [-1, 1]; 1 = open). Out-of-bounds actions are clipped; wrong shapes, dtypes or
-non-finite values raise ValueError.
+Vulkan: SAPIEN needs a Vulkan device even for state observations. Without one the
+constructor raises a RuntimeError that says so and how to install Mesa lavapipe
+(``vulkan.py``), instead of a SAPIEN traceback; ``tfp-bench doctor`` checks it.
 """
 
 from __future__ import annotations
@@ -29,10 +27,11 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from ..registry import SIMULATORS
 from ..spaces import instruction_space, validate_box_action
 from .vulkan import require_vulkan
 
-OBS_MODES: tuple[str, ...] = ("state", "rgb", "state+rgb")
+OBS_MODES: tuple[str, ...] = SIMULATORS["maniskill"].obs_modes
 CONTROL_MODES: tuple[str, ...] = ("pd_ee_target_delta_pos", "pd_ee_delta_pos", "pd_joint_delta_pos",
                                   "pd_joint_target_delta_pos")
 CAMERAS = {"base_rgb": "base_camera", "hand_rgb": "hand_camera"}
@@ -53,9 +52,10 @@ class ShellGameConfig:
             ``dense`` (0 during the cue, reaching + static terms, 3 on success) or
             ``sparse`` (1 on success).
         rebuild_on_reset: rebuild the PhysX/SAPIEN scene at every reset (default). With
-            ``False`` a reset only re-poses objects (about 20x faster per reset), but
-            PhysX keeps per-scene state, so an episode with contacts then depends on the
-            episodes before it: the same seed no longer gives the same episode.
+            ``False`` a reset only re-poses objects (several times faster per reset;
+            timings in benchmarks/README.md), but PhysX keeps per-scene state, so an
+            episode with contacts then depends on the episodes before it: the same seed
+            no longer gives the same episode (see ``ShellGameTouchEnv``).
     """
 
     control_mode: str = "pd_ee_target_delta_pos"
@@ -83,7 +83,79 @@ def _box(shape: tuple[int, ...], low: float = -np.inf, high: float = np.inf) -> 
 
 
 class ShellGameTouchEnv(gym.Env):
-    """MIKASA-Robo's ShellGameTouch on ManiSkill3 (see ``task.py``), one env, numpy I/O."""
+    """MIKASA-Robo's ShellGameTouch protocol on ManiSkill3 (``task.py``), one env, numpy I/O.
+
+    **Task Description:** a red ball (radius 0.02 m) lies on the table under one of three
+    identical upside-down mugs standing 0.2 m apart along y. For the first 5 control steps
+    (0-4) the mugs are out of the scene (lifted 1000 m, as the original does) and the ball
+    is visible; from step 5 they stand over it. Instruction: "touch the mug that hides the
+    red ball". The robot must touch the mug that hides the ball: bring its tool-centre
+    point (TCP) within 0.08 m of that mug's origin and hold still. Robot: a Panda (base at
+    (-0.615, 0, 0), rest joints [0, 0, 0, -2pi/3, 0, 2pi/3, pi/4, 0.04, 0.04]) with a base
+    camera and, with the default ``robot_uids="panda_wristcam"``, a hand camera (each
+    128 x 128, fov 90 deg; ``robot_uids="panda"`` has the base camera only). 20 Hz control,
+    100 Hz physics; 90 steps (4.5 s).
+
+    **Randomizations:** the cluster centre's xy ~ U([-0.1, 0.1]^2); the mug with the ball
+    ~ U{0, 1, 2}; the Panda's rest joints + N(0, 0.02).
+
+    **Success Conditions:** at step 5 or later, the TCP within 0.08 m of the correct mug's
+    origin and every arm joint speed <= 0.2 rad/s. Success ends the episode
+    (``terminated``); otherwise it is truncated at 90 steps (the Gymnasium time limit of
+    the registration).
+
+    **Memory Requirement:** after step 5 nothing observable says which mug hides the
+    ball: the mugs are identical kinematic bodies (the ball cannot nudge them), the ball
+    is inside a closed mug, and the state observation masks the ball's position. Only the
+    privileged ``info["oracle_info"]`` knows it; the agent must remember it from the
+    first 5 steps.
+
+    Differences from the original, each deliberate: the mug is built from primitives
+    (``mug.py``) instead of YCB ``025_mug``, so nothing is downloaded; mugs and ball are
+    kinematic. The original's mugs are dynamic: lifted 1000 m they fall during the cue,
+    come back with that velocity and slide by up to 8 cm, the one over the ball differently
+    from the others, which shows the answer (measured with
+    ``benchmarks/mikasa_crosscheck.py``, see benchmarks/README.md).
+
+    Reset rebuilds the scene by default (``ShellGameConfig.rebuild_on_reset``). With the
+    scene reused and only re-posed, PhysX keeps per-scene state (broadphase and
+    contact-pair order) across resets, and an episode in which the hand touches the table
+    or a mug diverged (1e-4 rad within a few contact steps, then further) from the same
+    seed and actions run on a fresh scene. Rebuilding makes every episode independent of
+    the ones before it (``tests/test_shell_game.py``
+    ``test_same_seed_same_episode_whatever_ran_before`` fails without it), which
+    evaluation needs: results must not depend on the order a worker runs its seeds in.
+    Reset option ``ball_mug`` (analysis only): see :meth:`reset`.
+
+    Observation (a ``spaces.Dict``; ``instruction`` is a ``spaces.Text`` in every mode):
+      - ``state``: ``proprio`` (18,) Panda qpos (9) and qvel (9); ``tcp_pose`` (7,)
+        position and wxyz quaternion; ``mugs`` (3, 7) the three mug poses (zeros while
+        they are out of the scene, steps 0-4); ``ball`` (3,) the ball's position while it
+        is visible, zeros after; ``ball_visible`` (1,) 1.0 while the ball is visible.
+      - ``rgb``: ``proprio``, ``tcp_pose``, ``base_rgb`` and ``hand_rgb`` (128, 128, 3)
+        uint8.
+      - ``state+rgb``: both.
+
+    Action (4,) with the default controller ``pd_ee_target_delta_pos``: a TCP position
+    target step of up to 0.1 m per control step along each axis, normalised to [-1, 1],
+    plus the gripper in [-1, 1] (1 = open); other Panda controllers via ``control_mode=``
+    (``CONTROL_MODES``). Out-of-bounds actions are clipped; wrong shapes, dtypes or
+    non-finite values raise ValueError, as on the A1 tasks.
+
+    Reward (``reward_mode``): ``normalized_dense`` (default), MIKASA's dense reward / 3;
+    ``dense``; ``sparse`` (see ``ShellGameConfig``).
+
+    ``info`` (privileged, never observed): ``oracle_info`` (the ball's mug: 0 left,
+    1 centre, 2 right, -y to +y), ``ball_hidden``, ``touched`` (TCP within 0.08 m of the
+    correct mug after the cue), ``near_wrong_mug``, ``robot_static``,
+    ``tcp_to_goal_dist``, ``elapsed_steps``, and as on the A1 tasks ``success``,
+    ``stage`` (0 cue, 1 search, 2 touched; ``stage_name``) and ``failure_tag`` (None on
+    success; Target - ended within 0.08 m of a wrong mug; Exec - anywhere else).
+
+    Expert (``expert.py``, privileged): holds still through the cue, moves to an
+    answer-independent hover point over the cluster, and only from step 16 on (after any
+    chunk planned while the ball was visible has ended) moves to the correct mug.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 

@@ -1,38 +1,18 @@
-"""The ManiSkill3 task behind TFP/ShellGameTouch-v0 (MIKASA-Robo's protocol).
+"""The ManiSkill3 task behind TFP/ShellGameTouch-v0 (MIKASA-Robo's protocol): a batched
+``BaseEnv`` registered with ManiSkill as ``TFP-ShellGameTouch-v0``.
 
-**Task Description:** a red ball lies on the table under one of three identical
-upside-down mugs. For the first ``CUE_STEPS`` (5) control steps the mugs are out of the
-scene and the ball is visible; from step 5 they stand over it. The robot must touch the
-mug that hides the ball: bring its tool-centre point within ``GOAL_THRESH`` of that mug's
-origin and hold still.
-
-**Randomizations:** the cluster centre's xy ~ U([-0.1, 0.1]^2); the mug with the ball
-~ U{0, 1, 2}; the Panda's rest joints + N(0, 0.02).
-
-**Success Conditions:** at step 5 or later, ||tcp - mug_k|| <= 0.08 m for the correct
-mug k and every arm joint speed <= 0.2 rad/s. Success ends the episode; otherwise it is
-truncated at 90 steps (the Gymnasium TimeLimit of the registration).
-
-**Memory Requirement:** after step 5 nothing observable says which mug hides the ball:
-the mugs are identical kinematic bodies (the ball cannot nudge them), the ball is inside
-a closed mug, and the state observation masks the ball's position. Only the oracle index
-``info["oracle_info"]`` knows it.
-
-Protocol facts follow ``shared/reference/shellgame_touch.md``: Panda (``panda_wristcam``:
-base + hand cameras, 128 x 128, fov 90 deg), base at (-0.615, 0, 0), rest qpos
-[0, 0, 0, -2pi/3, 0, 2pi/3, pi/4, 0.04, 0.04], 20 Hz control, 100 Hz physics, mugs 0.2 m
-apart along y, hidden by lifting them ``HIDE_HEIGHT`` (1000 m) as the original does.
-Differences from the original, each deliberate: the mug is built from primitives
-(``mug.py``) instead of YCB ``025_mug`` (nothing is downloaded); mugs and ball are
-kinematic (the original's are dynamic: lifted 1000 m they fall during the cue and slide
-after being put back, the one over the ball differently, which shows the answer); a CPU
-reset rebuilds the scene like the original's, but without its forced ``gc.collect()``
-(77 ms instead of ~370 ms), because a re-posed scene keeps PhysX state that makes
-episodes depend on earlier ones (``reconfiguration_freq=0`` re-poses instead).
-
-Batched like every ManiSkill task: ``num_envs > 1`` with ``sim_backend="physx_cuda"``
-where CUDA exists (``gym.make("TFP-ShellGameTouch-v0", num_envs=..., ...)`` after
+The task itself (Task Description, Randomizations, Success Conditions, Memory
+Requirement, the differences from the original) is written once, in the docstring of
+``env.py:ShellGameTouchEnv``; this module implements it for any ``num_envs``, on CPU or
+GPU PhysX (``num_envs > 1`` with ``sim_backend="physx_cuda"`` where CUDA exists, after
 importing this module).
+
+Reset: one CPU env rebuilds its scene at every reset (``reconfiguration_freq=1``, the
+default for ``num_envs == 1``), like the original's, because a re-posed scene keeps PhysX
+state that makes episodes depend on earlier ones; ``reconfiguration_freq=0`` re-poses
+instead, and batched envs keep one scene. A rebuild runs ManiSkill's forced
+``gc.collect()``, most of the original's reset time, only every ``GC_EVERY``-th time
+(see ``_clear``; timings in benchmarks/README.md).
 """
 
 from __future__ import annotations
@@ -52,10 +32,11 @@ from mani_skill.utils.registration import register_env
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.pose import Pose
 
+from ..registry import TASKS
 from . import mug
 
 MANISKILL_ID = "TFP-ShellGameTouch-v0"
-MAX_EPISODE_STEPS = 90
+MAX_EPISODE_STEPS = TASKS["TFP/ShellGameTouch-v0"].max_episode_steps  # one definition: the task table
 REST_QPOS = np.array([0.0, 0.0, 0.0, -2 * np.pi / 3, 0.0, 2 * np.pi / 3, np.pi / 4, 0.04, 0.04])
 INSTRUCTION = "touch the mug that hides the red ball"
 

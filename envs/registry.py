@@ -1,0 +1,147 @@
+"""The table of tasks: one row per registered env id, from which Gymnasium registration,
+``tfp-bench list``, the CLI's checks, the experts and the parametrised tests all derive.
+
+Adding a task is its file, its expert and one :class:`TaskSpec` row in ``TASKS``. Nothing
+here imports a simulator: entry points are ``"module:Class"`` strings, loaded when an env
+or expert is made, so ``import tfp_bench`` works without the optional extras.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from tfp_bench.protocol import EXPERT_STREAM, stream
+
+
+@dataclass(frozen=True)
+class SimulatorSpec:
+    """What the tasks of one simulator share.
+
+    Attributes:
+        obs_modes: the observation modes (tracks) its envs accept.
+        extra: the ``pip install -e '.[extra]'`` that brings it, or None (a core dependency).
+
+    The simulator's name is also the pytest marker of its tests.
+    """
+
+    obs_modes: tuple[str, ...]
+    extra: str | None = None
+
+
+SIMULATORS: dict[str, SimulatorSpec] = {
+    "mujoco": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb")),
+    "maniskill": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb"), extra="maniskill"),
+}
+
+#: What an action means to learned agents: ``joint_position`` (absolute joint targets +
+#: gripper; chunks are predicted relative to the current joints) or ``delta`` (already
+#: relative, e.g. an end-effector step).
+ACTION_KINDS: tuple[str, ...] = ("joint_position", "delta")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One registered task.
+
+    Attributes:
+        id: the Gymnasium id, ``TFP/Name-vN`` (a change to reward, success or
+            randomisation bumps N).
+        entry_point: ``module:Class`` of the env (its class docstring is the task's
+            description: Task Description / Randomizations / Success Conditions /
+            Memory Requirement).
+        max_episode_steps: Gymnasium's time limit, in control steps.
+        action_kind: one of ``ACTION_KINDS``.
+        expert: ``module:Class`` of the scripted expert, built as ``Expert(rng)``.
+        simulator: a key of ``SIMULATORS``.
+    """
+
+    id: str
+    entry_point: str
+    max_episode_steps: int
+    action_kind: str
+    expert: str
+    simulator: str
+
+    def __post_init__(self) -> None:
+        if not (self.id.startswith("TFP/") and "-v" in self.id):
+            raise ValueError(f"TaskSpec.id must look like 'TFP/Name-vN', got {self.id!r}")
+        for name in ("entry_point", "expert"):
+            if ":" not in getattr(self, name):
+                raise ValueError(f"TaskSpec.{name} must be 'module:Class', got {getattr(self, name)!r}")
+        if self.max_episode_steps < 1:
+            raise ValueError(f"TaskSpec.max_episode_steps must be >= 1, got {self.max_episode_steps}")
+        if self.action_kind not in ACTION_KINDS:
+            raise ValueError(f"TaskSpec.action_kind: unknown {self.action_kind!r}; valid: {', '.join(ACTION_KINDS)}")
+        if self.simulator not in SIMULATORS:
+            raise ValueError(f"TaskSpec.simulator: unknown {self.simulator!r}; valid: {', '.join(SIMULATORS)}")
+
+    @property
+    def obs_modes(self) -> tuple[str, ...]:
+        return SIMULATORS[self.simulator].obs_modes
+
+    def env_class(self) -> type:
+        """The env class (imports its simulator)."""
+        return load_target(self.entry_point)
+
+
+_ENVS = "tfp_bench.envs"
+TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
+    TaskSpec("TFP/ObjectSwap-v0", f"{_ENVS}.object_swap:ObjectSwapEnv", 450, "joint_position",
+             f"{_ENVS}.object_swap_expert:ObjectSwapExpert", "mujoco"),
+    TaskSpec("TFP/CountingPickPlace-v0", f"{_ENVS}.counting_pick_place:CountingPickPlaceEnv", 450, "joint_position",
+             f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
+    TaskSpec("TFP/ShellGameTouch-v0", f"{_ENVS}.shell_game.env:ShellGameTouchEnv", 90, "delta",
+             f"{_ENVS}.shell_game.expert:ShellGameExpert", "maniskill"),
+)}
+
+#: every observation mode of any simulator, in a fixed order (the leaderboard's tracks)
+TRACKS: tuple[str, ...] = tuple(dict.fromkeys(m for s in SIMULATORS.values() for m in s.obs_modes))
+
+
+def load_target(target: str):
+    """The object a ``module:Name`` string names."""
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def task_spec(env_id: str) -> TaskSpec:
+    """The row of ``env_id``, or ValueError listing the valid ids."""
+    if env_id not in TASKS:
+        raise ValueError(f"unknown env id {env_id!r}; valid ids: {', '.join(TASKS)}")
+    return TASKS[env_id]
+
+
+def env_ids(simulator: str | None = None) -> tuple[str, ...]:
+    """The registered ids, optionally only those of one simulator."""
+    if simulator is not None and simulator not in SIMULATORS:
+        raise ValueError(f"unknown simulator {simulator!r}; valid: {', '.join(SIMULATORS)}")
+    return tuple(i for i, s in TASKS.items() if simulator is None or s.simulator == simulator)
+
+
+def check_obs_mode(env_id: str, obs_mode: str) -> str:
+    """``obs_mode`` if the task accepts it, else ValueError listing its modes."""
+    modes = task_spec(env_id).obs_modes
+    if obs_mode not in modes:
+        raise ValueError(f"unknown track/obs_mode {obs_mode!r} for {env_id}; valid: {', '.join(modes)}")
+    return obs_mode
+
+
+def register_all() -> None:
+    """Register with Gymnasium every row that is not registered yet."""
+    for spec in TASKS.values():
+        if spec.id not in gym.registry:
+            gym.register(id=spec.id, entry_point=spec.entry_point, max_episode_steps=spec.max_episode_steps)
+
+
+def expert_rng(seed: int) -> np.random.Generator:
+    """The expert's generator for an episode seed (independent of the env's stream)."""
+    return np.random.default_rng(stream(seed, EXPERT_STREAM))
+
+
+def make_expert(env_id: str, rng: np.random.Generator):
+    """The scripted expert of a task (see ``envs/a1/expert.py`` for the signature)."""
+    return load_target(task_spec(env_id).expert)(rng)

@@ -1,0 +1,136 @@
+"""Every registered task, from the one table (``tfp_bench.envs.registry.TASKS``): its row
+matches what Gymnasium registered and what the env does, its docstring has the task
+sections, the same seed replays the same episode, its expert acts, and no observation
+carries a counter. A new row is picked up by all of these without touching this file."""
+
+from __future__ import annotations
+
+import inspect
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import tfp_bench  # noqa: F401  (registers the envs)
+from tfp_bench.envs import ENV_IDS, TASKS, TRACKS, TaskSpec, check_obs_mode, expert_rng, make_expert, task_spec
+from tfp_bench.envs.registry import register_all
+
+from .conftest import task_params
+
+SECTIONS = ("Task Description", "Randomizations", "Success Conditions", "Memory Requirement")
+# observation keys that would hand a memory task its answer (the integrity rule)
+FORBIDDEN = ("step", "time", "elapsed", "stage", "count", "oracle", "success", "target")
+SMALL = {"mujoco": {"image_size": (32, 32)}, "maniskill": {}}
+
+
+def _make(env_id: str, obs_mode: str = "state") -> gym.Env:
+    return gym.make(env_id, obs_mode=obs_mode, **SMALL[task_spec(env_id).simulator])
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, str):
+        return a == b
+    return np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_the_table_is_what_gymnasium_registered():
+    assert ENV_IDS == tuple(TASKS)
+    for spec in TASKS.values():
+        reg = gym.spec(spec.id)
+        assert reg.entry_point == spec.entry_point and reg.max_episode_steps == spec.max_episode_steps
+    assert set(TRACKS) == {m for s in TASKS.values() for m in s.obs_modes}
+
+
+def test_unknown_ids_and_bad_rows_fail_loudly():
+    with pytest.raises(ValueError, match=r"unknown env id 'TFP/Nope-v0'; valid ids: TFP/ObjectSwap-v0, "):
+        task_spec("TFP/Nope-v0")
+    with pytest.raises(ValueError, match=r"unknown env id 'TFP/Nope-v0'"):
+        make_expert("TFP/Nope-v0", expert_rng(0))
+    with pytest.raises(ValueError, match=r"unknown track/obs_mode 'depth' for TFP/ObjectSwap-v0; valid: state"):
+        check_obs_mode("TFP/ObjectSwap-v0", "depth")
+    with pytest.raises(ValueError, match=r"TaskSpec.action_kind: unknown 'torque'"):
+        TaskSpec("TFP/X-v0", "m:C", 10, "torque", "m:E", "mujoco")
+    with pytest.raises(ValueError, match=r"TaskSpec.simulator: unknown 'bullet'"):
+        TaskSpec("TFP/X-v0", "m:C", 10, "delta", "m:E", "bullet")
+    with pytest.raises(ValueError, match=r"TaskSpec.id must look like 'TFP/Name-vN', got 'X'"):
+        TaskSpec("X", "m:C", 10, "delta", "m:E", "mujoco")
+
+
+@pytest.mark.parametrize("env_id", task_params())
+def test_docstring_has_the_task_sections(env_id):
+    doc = inspect.getdoc(task_spec(env_id).env_class()) or ""
+    for section in SECTIONS:
+        assert section in doc, f"{env_id}: class docstring lacks {section!r}"
+
+
+@pytest.mark.parametrize("env_id,obs_mode", task_params(modes=True))
+def test_every_obs_mode_resets_into_its_space_without_counters(env_id, obs_mode):
+    env = _make(env_id, obs_mode)
+    obs, info = env.reset(seed=4)
+    assert obs in env.observation_space and isinstance(obs["instruction"], str)
+    for key in obs:
+        assert not any(word in key for word in FORBIDDEN), f"{env_id} observes {key!r}"
+    assert "success" in info
+    if task_spec(env_id).action_kind == "delta":  # a relative action: zero is "stay"
+        assert np.all(env.action_space.low < 0) and np.all(env.action_space.high > 0)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", task_params())
+def test_same_seed_replays_the_same_episode(env_id):
+    def episode():
+        env = _make(env_id)
+        obs, _ = env.reset(seed=21)
+        env.action_space.seed(3)
+        out = [obs]
+        for _ in range(8):
+            out.append(env.step(env.action_space.sample())[0])
+        env.close()
+        return out
+
+    a, b = episode(), episode()
+    for t, (oa, ob) in enumerate(zip(a, b)):
+        for k in oa:
+            assert _same(oa[k], ob[k]), f"{env_id}: step {t} key {k} differs between two runs of seed 21"
+
+
+@pytest.mark.parametrize("env_id", task_params())
+def test_expert_acts_inside_the_action_space(env_id):
+    env = _make(env_id)
+    env.reset(seed=2)
+    expert = make_expert(env_id, expert_rng(2))
+    expert.reset(env)
+    chunk = expert.predict_chunk(env, 10)
+    assert chunk.shape == (10, env.action_space.shape[0])
+    for _ in range(5):
+        action = expert.act(env)
+        assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
+        env.step(action)
+    env.close()
+
+
+def test_a_new_task_is_one_row(monkeypatch):
+    """The claim CONTRIBUTING makes: a row (here over an existing class and expert) is
+    registered, listed, made, given its expert and its obs modes, with no other edit."""
+    from typer.testing import CliRunner
+
+    from tfp_bench.cli import app, console
+
+    row = TaskSpec("TFP/ObjectSwapShort-v0", "tfp_bench.envs.object_swap:ObjectSwapEnv", 40, "joint_position",
+                   "tfp_bench.envs.object_swap_expert:ObjectSwapExpert", "mujoco")
+    monkeypatch.setitem(TASKS, row.id, row)
+    try:
+        register_all()
+        env = gym.make(row.id)
+        env.reset(seed=0)
+        expert = make_expert(row.id, expert_rng(0))
+        expert.reset(env)
+        steps = 0
+        while not any(env.step(expert.act(env))[2:4]):
+            steps += 1
+        assert steps + 1 == 40  # the row's time limit
+        env.close()
+        monkeypatch.setattr(console, "width", 250)
+        assert row.id in CliRunner().invoke(app, ["list"]).output
+    finally:
+        gym.registry.pop(row.id, None)
