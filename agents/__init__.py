@@ -1,5 +1,7 @@
 """Policies for tfp-bench (installed as ``tfp_bench.agents``).
 
-The memory agents (TFP, TFP w/o dt, GRU, S4D, fixed-decay, reactive) arrive with the
-memory-agents issue; the scripted experts live beside their tasks in ``envs/``.
+``scripted.py`` holds the reference agents (the scripted-expert ``oracle`` and
+``random``); the learned memory agents are one per row of ``memory.MEMORIES``
+(``learned.py``), all sharing ``model.MemoryPolicy``. The scripted experts themselves live
+beside their tasks in ``envs/``.
 """

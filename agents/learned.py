@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from tfp_bench.agent import Agent, AgentContext
-from tfp_bench.checkpoint import default_path, load_checkpoint
+from tfp_bench.checkpoint import find_checkpoint, load_checkpoint
 from tfp_bench.protocol import SAMPLE_STREAM, stream
 
 from .features import flatten_state, tokenize
@@ -23,8 +23,8 @@ class LearnedAgent(Agent):
     """A trained MemoryPolicy: per query, encode -> memory step with the measured dt ->
     sample a chunk (``euler_steps`` Euler steps) with a generator seeded by the episode seed.
 
-    ``ctx.options``: ``checkpoint`` names the weights; without it they are looked up at
-    ``checkpoint.default_path`` from ``budget`` (default ``quick``) and ``train_seed``
+    ``ctx.options``: ``checkpoint`` names the weights; without it they are looked up with
+    ``checkpoint.find_checkpoint`` from ``budget`` (default ``quick``) and ``train_seed``
     (default 0). ``noise_scale`` scales the initial flow noise (default 1).
     """
 
@@ -35,7 +35,8 @@ class LearnedAgent(Agent):
         self.name = self.memory_kind
         given = ctx.options.get("checkpoint")
         budget = str(ctx.options.get("budget") or "quick")
-        path = given or default_path(self.name, ctx.env_id, ctx.obs_mode, budget, int(ctx.options.get("train_seed", 0)))
+        seed = int(ctx.options.get("train_seed", 0))
+        path = given or find_checkpoint(self.name, ctx.env_id, ctx.obs_mode, budget, seed)
         if not given and not path.exists():
             raise ValueError(f"no checkpoint for agent {self.name!r} on {ctx.env_id} ({ctx.obs_mode} track, budget "
                              f"{budget!r}) at {path}; train one with `tfp-bench train --agent {self.name} "

@@ -133,3 +133,66 @@ def test_training_device_is_checked_and_recorded(demos, tmp_path):
     assert gpu["device"].startswith("cuda") and all(v.device.type == "cpu" for v in gpu["state_dict"].values())
     for k, v in cpu["state_dict"].items():  # same random streams: only float rounding differs
         assert torch.allclose(v, gpu["state_dict"][k], atol=1e-4), k
+
+
+def test_a_checkpoint_at_its_old_name_is_converted_when_its_budget_matches(demos, tmp_path, monkeypatch):
+    from tfp_bench.checkpoint import default_path, find_checkpoint, legacy_path, save_checkpoint
+
+    monkeypatch.chdir(tmp_path)
+    ck = load_checkpoint(train(demos, "gru", tmp_path / "g.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2),
+                               policy_overrides=TINY))
+    old = legacy_path("gru", "TFP/ObjectSwap-v0", "state")
+    assert old.name == "TFP_ObjectSwap-v0__state__gru.pt"  # the name tfp-bench 0.1 wrote
+    save_checkpoint(old, {k: v for k, v in ck.items() if k not in ("format", "version")})
+    # trained for 2 steps: not the quick budget's 6000, so it is neither moved nor used
+    assert not find_checkpoint("gru", "TFP/ObjectSwap-v0", "state", "quick", 0).exists() and old.exists()
+    payload = {k: v for k, v in ck.items() if k not in ("format", "version")}
+    save_checkpoint(old, {**payload, "train_config": {**payload["train_config"], "steps": 6000}})
+    assert not find_checkpoint("gru", "TFP/ObjectSwap-v0", "state", "quick", 1).exists()  # another seed
+    new = find_checkpoint("gru", "TFP/ObjectSwap-v0", "state", "quick", 0)
+    assert new == default_path("gru", "TFP/ObjectSwap-v0", "state", "quick", 0) and new.exists() and not old.exists()
+    s = Session.build("TFP/ObjectSwap-v0", "state", "gru", ExecutorConfig(), {})  # found by name, loads
+    for k, v in ck["state_dict"].items():
+        assert torch.equal(s.agent.policy.state_dict()[k], v)
+    s.close()
+
+
+def test_evaluation_workers_do_not_import_training(demos, tmp_path):
+    """An evaluation worker builds the agent from the model alone (``MemoryPolicy.from_checkpoint``)."""
+    import subprocess
+    import sys
+
+    ck = train(demos, "tfp", tmp_path / "t.pt", TrainConfig(steps=1, batch_episodes=1, unroll=2), policy_overrides=TINY)
+    code = ("import sys; from tfp_bench.evaluation import _init_worker, EvalConfig; "
+            f"_init_worker(EvalConfig(env_id='TFP/ObjectSwap-v0', agent='tfp', agent_options={{'checkpoint': {str(ck)!r}}})); "
+            "print(sorted(m for m in ('tfp_bench.training', 'tfp_bench.dataset') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+class LeakyMemory(torch.nn.Module):
+    """A memory written for the test below: h <- 0.5 h + tanh(W x)."""
+
+    def __init__(self, d_x: int, d_h: int) -> None:
+        super().__init__()
+        self.inp = torch.nn.Linear(d_x, d_h)
+
+    def step(self, x, h, dt):
+        return 0.5 * h + torch.tanh(self.inp(x))
+
+
+def test_a_new_memory_is_one_class_and_one_row(demos, tmp_path, monkeypatch):
+    """The claim CONTRIBUTING makes: with a class and a row, the memory is an agent that
+    trains, is listed and evaluates by name, with no other edit."""
+    from tfp_bench.agent import available_agents
+    from tfp_bench.agents.memory import MEMORIES, MemorySpec
+
+    monkeypatch.setitem(MEMORIES, "leaky", MemorySpec(lambda d_x, d_h, dt0: LeakyMemory(d_x, d_h), False, "leaky"))
+    assert "leaky" in available_agents()
+    ck = train(demos, "leaky", tmp_path / "leaky.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2),
+               policy_overrides=TINY)
+    s = Session.build("TFP/ObjectSwap-v0", "state", "leaky", ExecutorConfig(), {"checkpoint": str(ck)})
+    record, td = s.run_episode(1_000_000)
+    s.close()
+    assert record["queries"] == td.batch_size[0] and td.get("memory").shape[-1] == TINY["d_h"]

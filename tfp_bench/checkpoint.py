@@ -28,6 +28,33 @@ def default_path(agent: str, env_id: str, track: str, budget: str = "quick", see
     return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}__{budget}__seed{int(seed)}.pt"
 
 
+def legacy_path(agent: str, env_id: str, track: str) -> Path:
+    """Where tfp-bench 0.1 put a checkpoint (no budget, no seed in the name)."""
+    return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}.pt"
+
+
+def find_checkpoint(agent: str, env_id: str, track: str, budget: str = "quick", seed: int = 0) -> Path:
+    """The checkpoint path of a training run (``default_path``), converting a checkpoint
+    left at its old, budget-less name (``legacy_path``) when that one was trained with
+    exactly this budget's steps and this seed: it is renamed to the new name, which is
+    returned whether it exists or not.
+    """
+    from tfp_bench.budgets import get_budget
+
+    path = default_path(agent, env_id, track, budget, seed)
+    old = legacy_path(agent, env_id, track)
+    if path.exists() or not old.exists():
+        return path
+    try:
+        ck = load_checkpoint(old, agent=agent, env_id=env_id, track=track)
+    except ValueError:
+        return path  # not ours to convert; the old file stays where it is
+    cfg = ck["train_config"]
+    if int(cfg["steps"]) == get_budget(budget).steps and int(cfg["seed"]) == int(seed):
+        old.replace(path)
+    return path
+
+
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

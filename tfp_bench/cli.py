@@ -1,4 +1,6 @@
-"""The ``tfp-bench`` command line: run, eval, collect, leaderboard, submit, list, doctor."""
+"""The ``tfp-bench`` command line: list, describe, collect, train, eval, run, compare, submit,
+leaderboard, doctor. Defaults come from the config dataclasses (``ExecutorConfig``,
+``TrainConfig``, ``EvalConfig``)."""
 
 from __future__ import annotations
 
@@ -232,13 +234,13 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         device: str = DeviceOpt,
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default: the repository's)")) -> None:
     """Collect demos and train if needed (learned agents), evaluate, write results, update the leaderboard."""
-    from tfp_bench.checkpoint import default_path
+    from tfp_bench.checkpoint import find_checkpoint
     from tfp_bench.leaderboard import DEFAULT_DIR, SubmissionError, render, submit
 
     executor = _executor(schedule)
     if _is_learned(agent):
         _check_training_args(agent, env_id, track, budget, device)
-        ck_path = default_path(agent, env_id, track, budget, train_seed)
+        ck_path = find_checkpoint(agent, env_id, track, budget, train_seed)
         if not ck_path.exists():
             _train_with_budget(agent, env_id, track, budget, ck_path, seed=train_seed, device=device)
             # a run folder left from an earlier checkpoint at this path holds other episodes

@@ -43,9 +43,10 @@ def stream(seed: int, stream_id: int) -> np.random.SeedSequence:
     """The seed sequence of one random stream of an episode seed.
 
     Example:
-        >>> a = np.random.default_rng(stream(5, EXPERT_STREAM)).integers(1000, size=3)
-        >>> b = np.random.default_rng(stream(5, EXPERT_STREAM)).integers(1000, size=3)
-        >>> bool((a == b).all()), bool((a == np.random.default_rng(stream(5, SAMPLE_STREAM)).integers(1000, size=3)).all())
-        (True, False)
+        >>> draw = lambda ss: np.random.default_rng(ss).integers(1000, size=3).tolist()
+        >>> draw(stream(5, EXPERT_STREAM)) == draw(stream(5, EXPERT_STREAM))
+        True
+        >>> draw(stream(5, EXPERT_STREAM)) == draw(stream(5, SAMPLE_STREAM))
+        False
     """
     return np.random.SeedSequence([int(seed), int(stream_id)])
