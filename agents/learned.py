@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from tfp_bench.agent import Agent, AgentContext
-from tfp_bench.checkpoint import find_checkpoint, load_checkpoint
+from tfp_bench.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint
 from tfp_bench.protocol import SAMPLE_STREAM, stream
 
 from .features import flatten_state, tokenize
@@ -24,11 +25,12 @@ class LearnedAgent(Agent):
     sample a chunk (``euler_steps`` Euler steps) with a generator seeded by the episode seed.
 
     ``ctx.options``: ``checkpoint`` names the weights; without it they are looked up with
-    ``checkpoint.find_checkpoint`` from ``budget`` (default ``quick``) and ``train_seed``
-    (default 0). ``noise_scale`` scales the initial flow noise (default 1).
+    ``checkpoint.find_checkpoint`` from ``budget`` (default ``quick``), ``train_seed``
+    (default 0) and ``checkpoint_dir`` (default ``checkpoints``). ``noise_scale`` scales the initial flow noise (default 1).
     """
 
     memory_kind = "tfp"
+    uses_checkpoint = True
 
     def __init__(self, ctx: AgentContext) -> None:
         super().__init__(ctx)
@@ -36,7 +38,8 @@ class LearnedAgent(Agent):
         given = ctx.options.get("checkpoint")
         budget = str(ctx.options.get("budget") or "quick")
         seed = int(ctx.options.get("train_seed", 0))
-        path = given or find_checkpoint(self.name, ctx.env_id, ctx.obs_mode, budget, seed)
+        root = Path(ctx.options.get("checkpoint_dir") or DEFAULT_DIR)
+        path = given or find_checkpoint(self.name, ctx.env_id, ctx.obs_mode, budget, seed, root)
         if not given and not path.exists():
             raise ValueError(f"no checkpoint for agent {self.name!r} on {ctx.env_id} ({ctx.obs_mode} track, budget "
                              f"{budget!r}) at {path}; train one with `tfp-bench train --agent {self.name} "

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from .a1.base import A1TaskEnv
+from .inputs import is_int
 
 BLOCK_HALF = 0.0175
 MAX_BLOCKS = 6
@@ -55,6 +56,11 @@ class CountingPickPlaceEnv(A1TaskEnv):
     many were placed: from the first drop to the end the agent must count its drops
     (and, at home, remember that it has finished).
 
+    Reset options (analysis and tests; evaluation sets none; each leaves the seed's other
+    draws unchanged): ``n_target`` (N, one of 1, 2, 3), ``n_supply`` (M, in (N, 6]) and
+    ``blocks_in_bin`` (blocks already in the bin at the start, in [0, 6 - M]). Each must
+    be an integer (``int`` or a NumPy integer): a bool, float or str is a ValueError.
+
     Observation ``objects``: the visible blocks (not in the bin), sorted by (x, y), in
     rows 0..k-1 with flag 1, zero rows after; no identities, no count of hidden blocks.
     ``fixtures``: the bin centre and yaw.
@@ -65,11 +71,17 @@ class CountingPickPlaceEnv(A1TaskEnv):
     ended now: Exec - a block off the table, tipped outside the bin, or held at the end;
     Repeat - more than N in the bin; Target - a block left outside both supply and bin;
     Stage - fewer than N in the bin, or the arm not back home).
+    With ``info="numeric"`` (see ``A1TaskEnv``): ``events`` flags ``event_names``,
+    ``object_poses`` is (6, 7), row i for ``block_i``, zeros (no valid quaternion) for
+    blocks not in the episode, ``failure_tag`` a code.
     """
 
     n_objects = MAX_BLOCKS
     n_fixtures = 1
     valid_options = ("n_target", "n_supply", "blocks_in_bin")
+    event_names = (*(f"{kind}:block_{i}" for kind in ("grasp", "release") for i in range(MAX_BLOCKS)),
+                   *(f"place:block_{i}:bin" for i in range(MAX_BLOCKS)),
+                   *(f"subgoal:{k}" for k in range(1, MAX_BLOCKS + 1)))
 
     def _task_assets(self) -> str:
         return ('<material name="bin" rgba="0.25 0.3 0.35 1"/>'
@@ -109,6 +121,15 @@ class CountingPickPlaceEnv(A1TaskEnv):
         return body + "\n" + "\n".join(blocks)
 
     # ----------------------------------------------------------------- episode
+    def _check_options(self, options: dict[str, Any]) -> None:
+        expected = {"n_target": f"one of {TARGET_COUNTS}", "n_supply": f"in (n_target, {MAX_BLOCKS}]",
+                    "blocks_in_bin": f"in [0, {MAX_BLOCKS} - n_supply]"}
+        for name, valid in expected.items():
+            if name in options and not is_int(options[name]):
+                raise ValueError(f"option {name} must be an integer {valid}, got {options[name]!r}")
+        if "n_target" in options and options["n_target"] not in TARGET_COUNTS:
+            raise ValueError(f"option n_target must be one of {TARGET_COUNTS}, got {options['n_target']!r}")
+
     def _init_episode(self, rng: np.random.Generator, options: dict[str, Any]) -> str:
         # Draw everything first, in a fixed order, so options never shift the stream.
         n_target = int(rng.choice(TARGET_COUNTS))
@@ -221,6 +242,14 @@ class CountingPickPlaceEnv(A1TaskEnv):
             "failure_tag": tag,
         }
 
+    def _numeric_task_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        poses = np.zeros((MAX_BLOCKS, 7))
+        for i, block in enumerate(self.blocks):
+            if block in info["object_poses"]:
+                poses[i] = info["object_poses"][block]
+        info["object_poses"] = poses
+        return info
+
     def _object_rows(self) -> np.ndarray:
         rows = np.zeros((MAX_BLOCKS, 8))
         visible = [self.body_pose(b) for b in self.supply_blocks()]
@@ -237,3 +266,33 @@ class CountingPickPlaceEnv(A1TaskEnv):
     def drop_point(self) -> np.ndarray:
         """Centre of the lid opening at lid height (world, (3,))."""
         return self.bin_pos + np.array([-BIN_HALF[0] + OPENING_LEN / 2, 0.0, BIN_HEIGHT + 2 * BIN_WALL])
+
+
+class CountingPickPlaceV1Env(CountingPickPlaceEnv):
+    """**Task Description:** ``TFP/CountingPickPlace-v0`` with the end-effector action
+    interface by default: ``control_mode="ee_delta"`` (TCP target deltas + gripper, see
+    ``A1TaskEnv``; ``control_mode="joint_pos"`` gives v0's joint targets). "put N blocks
+    into the bin": drop exactly N of the supply blocks through the opening of the opaque,
+    lidded bin, return home with the gripper open and keep still until the episode ends
+    (450 steps = 22.5 s).
+
+    **Randomizations:** as v0: N uniform in {1, 2, 3}; the supply size M = N + U{1, 2, 3}
+    (at most 6) in one row packed from a fixed anchor (5 cm pitch, +-3 mm along and
+    +-1 cm across the row per block); block yaw (+-0.3 rad); bin position (+-1 cm); the
+    arm's start pose (home joints +- 0.02 rad, in ``ee_delta`` mode straightened to point
+    the gripper down).
+
+    **Success Conditions:** as v0 (at the final step): exactly N blocks inside the bin, no
+    block held, none knocked off the table, the gripper open and the arm at home and at
+    rest.
+
+    **Memory Requirement:** as v0: blocks in the bin are hidden and M is random, and the
+    expert takes the row's far end each time, so the remaining row looks like a fresh row
+    of fewer blocks (its blocks are never touched: they stay inside a fresh row's jitter);
+    from the first drop to the end the agent must count its drops and, at home, remember
+    that it has finished.
+
+    Options, observation and ``info`` are v0's (see ``CountingPickPlaceEnv``).
+    """
+
+    default_control_mode = "ee_delta"

@@ -1,12 +1,18 @@
-"""TFP/ObjectSwap-v0: swap two blocks using a buffer pad, then stop."""
+"""TFP/ObjectSwap-v0 and -v1: swap two blocks using a buffer pad, then stop.
+
+v0 (``ObjectSwapEnv``) is kept for its committed leaderboard entries; v1
+(``ObjectSwapV1Env``) replaces it: its start and end states share one distribution.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .a1.base import A1TaskEnv
+from .a1.expert import wrap_quarter_turn, yaw_of_quat
 
 BLOCK_HALF = 0.0175
 PAD_NAMES: tuple[str, ...] = ("pad_a", "pad_b", "pad_buffer")
@@ -28,6 +34,60 @@ def sample_block_offset(rng: np.random.Generator) -> tuple[np.ndarray, float]:
     return rng.uniform(-PLACE_JITTER, PLACE_JITTER, size=2), float(rng.uniform(-YAW_JITTER, YAW_JITTER))
 
 
+@dataclass(frozen=True)
+class BlockPlacement:
+    """How a block stands on its pad in ``TFP/ObjectSwap-v1``: the offset (x, y) of its
+    centre from the pad centre and its yaw (folded into the cube's quarter-turn symmetry).
+
+    Each offset axis is ``uniform(-offset, offset) + uniform(-offset_blur, offset_blur)``
+    and the yaw ``uniform(-yaw, yaw) + uniform(-yaw_blur, yaw_blur)``: a trapezoidal density
+    that falls to zero at the support's edge, so the expert's placements, drawn the same
+    way and landing within ~0.5 mm and ~0.006 rad of where it aims, stay inside the support
+    and share the start distribution, edges included.
+
+    Attributes:
+        offset, offset_blur: half-widths (m), >= 0, offset > 0.
+        yaw, yaw_blur: half-widths (rad), >= 0, yaw > 0, yaw + yaw_blur < pi/4.
+    """
+
+    offset: float = 0.010
+    offset_blur: float = 0.002
+    yaw: float = 0.30
+    yaw_blur: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("offset", "offset_blur", "yaw", "yaw_blur"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"BlockPlacement.{name} must be a finite number >= 0, got {v!r}")
+        if self.offset == 0 or self.yaw == 0:
+            raise ValueError(f"BlockPlacement.offset and .yaw must be > 0, got {self.offset!r}, {self.yaw!r}")
+        if self.yaw + self.yaw_blur >= np.pi / 4:
+            raise ValueError(f"BlockPlacement yaw + yaw_blur must be < pi/4 (a cube's symmetry), got "
+                             f"{self.yaw + self.yaw_blur!r}")
+
+    @property
+    def offset_support(self) -> float:
+        """Largest |offset| on each axis (m): offset + offset_blur."""
+        return self.offset + self.offset_blur
+
+    @property
+    def yaw_support(self) -> float:
+        """Largest |yaw| (rad): yaw + yaw_blur."""
+        return self.yaw + self.yaw_blur
+
+    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """An offset (2,) and a yaw, drawn from ``rng``."""
+        off = rng.uniform(-self.offset, self.offset, size=2) + rng.uniform(-self.offset_blur, self.offset_blur, size=2)
+        yaw = rng.uniform(-self.yaw, self.yaw) + rng.uniform(-self.yaw_blur, self.yaw_blur)
+        return off, float(yaw)
+
+    def contains(self, offset: np.ndarray, yaw: float) -> bool:
+        """Whether an offset (2,) and a yaw (any, folded here) lie inside the support."""
+        return bool(np.all(np.abs(offset) <= self.offset_support)
+                    and abs(wrap_quarter_turn(yaw)) <= self.yaw_support)
+
+
 class ObjectSwapEnv(A1TaskEnv):
     """**Task Description:** a red and a blue block stand on two identical pads (A, B);
     a third, empty buffer pad stands between them. Instruction: "swap the red block and
@@ -45,10 +105,18 @@ class ObjectSwapEnv(A1TaskEnv):
     swapping back fails, and so does a block moved after the swap that does not end on its
     swapped pad (a block picked up and put back there does not fail the episode).
 
-    **Memory Requirement:** the swapped end state is itself a valid start state (the
-    start assignment is random, and start and end poses of blocks and arm share one
-    distribution), so from the first query to the last the agent must remember whether
-    the swap has been done; mid-task, which pad each block came from.
+    **Memory Requirement:** the swapped end state is meant to be itself a valid start
+    state (the start assignment is random), so from the first query to the last the agent
+    must remember whether the swap has been done; mid-task, which pad each block came from.
+
+    **This version leaks; ``TFP/ObjectSwap-v1`` replaces it** (v0 stays registered,
+    unchanged, for its committed leaderboard entries). A reset puts each block within
+    1.0 cm of its pad centre on each axis, success accepts 3 cm, and the expert's final
+    placements spread to 1.64 cm: 7 of 24 expert end states had a block outside the start
+    support against 0 of 200 resets, and the rule "an offset above 1 cm or |yaw| above
+    0.35 rad means done" told end from start 72% of the time, so a reactive policy can
+    partly tell "not started" from "done" (and can succeed by leaving such a note in the
+    scene). The expert also picks its first block by a coin.
 
     ``info`` (privileged, for analysis only): ``stage`` (0 start, 1 first block on the
     buffer, 2 second block moved, 3 swapped), ``events`` (``grasp:<block>``,
@@ -57,11 +125,16 @@ class ObjectSwapEnv(A1TaskEnv):
     ended now: Exec - a block off every pad and not held, or tipped; Repeat - a block
     moved after the swap was complete; Target - a block placed on a pad that is not the
     next one in the swap; Stage - the swap is incomplete or the arm is not back home).
+    With ``info="numeric"`` (see ``A1TaskEnv``): ``events`` flags ``event_names``,
+    ``object_poses`` is (2, 7) in ``BLOCKS`` order (red, blue), ``start_pads`` (2,) the
+    index in ``PAD_NAMES`` of each block's start pad, ``failure_tag`` a code.
     """
 
     n_objects = 2
     n_fixtures = 3
     valid_options = ("red_on",)  # "pad_a" or "pad_b": force the start assignment
+    event_names = (*(f"{kind}:{b}" for kind in ("grasp", "release") for b in BLOCKS),
+                   *(f"place:{b}:{p}" for b in BLOCKS for p in PAD_NAMES), "subgoal:1", "subgoal:2", "subgoal:3")
 
     def _task_assets(self) -> str:
         return ('<material name="pad" rgba="0.85 0.85 0.8 1"/>'
@@ -82,6 +155,11 @@ class ObjectSwapEnv(A1TaskEnv):
         return "\n".join(out)
 
     # ----------------------------------------------------------------- episode
+    def _check_options(self, options: dict[str, Any]) -> None:
+        red_on = options.get("red_on", "pad_a")
+        if not (isinstance(red_on, str) and red_on in ("pad_a", "pad_b")):
+            raise ValueError(f"option red_on must be 'pad_a' or 'pad_b', got {red_on!r}")
+
     def _init_episode(self, rng: np.random.Generator, options: dict[str, Any]) -> str:
         self.pad_pos: dict[str, np.ndarray] = {}
         for name in PAD_NAMES:
@@ -90,13 +168,11 @@ class ObjectSwapEnv(A1TaskEnv):
             self.data.mocap_pos[self.model.body_mocapid[self._bid(name)]] = (xy[0], xy[1], 0.0005)
         red_first = bool(rng.integers(2))
         if "red_on" in options:
-            if options["red_on"] not in ("pad_a", "pad_b"):
-                raise ValueError(f"option red_on must be 'pad_a' or 'pad_b', got {options['red_on']!r}")
             red_first = options["red_on"] == "pad_a"
         self.start_pads = {"red_block": "pad_a" if red_first else "pad_b",
                            "blue_block": "pad_b" if red_first else "pad_a"}
         for block, pad in self.start_pads.items():
-            off, yaw = sample_block_offset(rng)
+            off, yaw = self.sample_block_offset(rng)
             p = self.pad_pos[pad]
             self.set_free_body_pose(block, np.array([p[0] + off[0], p[1] + off[1], BLOCK_HALF]), yaw)
         self._block_gids = {b: self._gid(f"{b}_geom") for b in BLOCKS}
@@ -117,6 +193,15 @@ class ObjectSwapEnv(A1TaskEnv):
             if np.linalg.norm(pos[:2] - self.pad_pos[name][:2]) < ON_PAD_RADIUS:
                 return name
         return None
+
+    def sample_block_offset(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """A block's offset on its pad (2,) and yaw, drawn from ``rng`` as a reset draws
+        them (the expert draws its placement targets here)."""
+        return sample_block_offset(rng)
+
+    def _misplaced(self, block: str) -> bool:
+        """Whether a block resting on a pad stands outside what the task accepts (v0: never)."""
+        return False
 
     def _tipped(self, block: str) -> bool:
         zaxis = self.data.xmat[self._bid(block)].reshape(3, 3)[:, 2]
@@ -166,10 +251,12 @@ class ObjectSwapEnv(A1TaskEnv):
 
     def _task_info(self) -> dict[str, Any]:
         swapped = self.swapped()
-        success = swapped and self.arm_at_home() and not any(self._tipped(b) for b in BLOCKS)
+        success = (swapped and self.arm_at_home() and not any(self._tipped(b) for b in BLOCKS)
+                   and not any(self._misplaced(b) for b in BLOCKS))
         if success:
             tag = None
-        elif any(self._tipped(b) or (self._pad_under(b) is None and not self._held[b]) for b in BLOCKS):
+        elif any(self._tipped(b) or (self._pad_under(b) is None and not self._held[b]) or self._misplaced(b)
+                 for b in BLOCKS):
             tag = "Exec"
         elif self._repeat or (self.stage == 3 and not swapped):
             tag = "Repeat"
@@ -187,6 +274,11 @@ class ObjectSwapEnv(A1TaskEnv):
             "failure_tag": tag,
         }
 
+    def _numeric_task_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        info["object_poses"] = np.stack([info["object_poses"][b] for b in BLOCKS])
+        info["start_pads"] = np.array([PAD_NAMES.index(info["start_pads"][b]) for b in BLOCKS])
+        return info
+
     def _object_rows(self) -> np.ndarray:
         rows = np.zeros((2, 8))
         for i, b in enumerate(BLOCKS):
@@ -196,3 +288,80 @@ class ObjectSwapEnv(A1TaskEnv):
 
     def _fixture_rows(self) -> np.ndarray:
         return np.array([[*self.pad_pos[n], 0.0] for n in PAD_NAMES])
+
+
+class ObjectSwapV1Env(ObjectSwapEnv):
+    """**Task Description:** as ``TFP/ObjectSwap-v0``: a red and a blue block stand on two
+    identical pads (A, B); a third, empty buffer pad stands between them. Instruction:
+    "swap the red block and the blue block". The robot must move one block to the buffer,
+    the other onto the freed pad, the first onto the other freed pad, return home with the
+    gripper open, and then keep still until the episode ends (450 steps = 22.5 s). Action
+    interface by default ``control_mode="ee_delta"`` (TCP target deltas + gripper, see
+    ``A1TaskEnv``); ``control_mode="joint_pos"`` gives v0's joint targets.
+
+    **Randomizations:** which block starts on which pad (fair coin); pad positions
+    (+-1 cm each axis); each block's offset from its pad centre, per axis uniform(+-1.0 cm)
+    + uniform(+-0.2 cm) (within 1.2 cm), and its yaw uniform(+-0.30 rad) + uniform(+-0.05
+    rad) (within 0.35 rad) (``BlockPlacement``); the arm's start pose (home joints
+    +- 0.02 rad, in ``ee_delta`` mode straightened to point the gripper down).
+
+    **Success Conditions** (at the final step): each block rests on the pad where the
+    other started *inside the start support*: its centre within 1.2 cm of the pad centre
+    on each axis and its yaw, folded by the cube's quarter-turn symmetry, within 0.35 rad;
+    no block held or tipped; the gripper open; the arm at home (every joint within 0.1
+    rad) and at rest. Only the final state counts: swapping back fails, and so does a
+    block moved after the swap that does not end inside the support of its swapped pad.
+
+    **Memory Requirement:** the swapped end state is a valid start state: the start
+    assignment is random, the expert draws its placements from the distribution a reset
+    draws block offsets and yaws from and lands within about 0.5 mm and 0.006 rad of them
+    (so its end states lie inside the start support, spread like starts), and the arm
+    returns to a pose drawn like the start pose. From the first query to the last the
+    agent must remember whether the swap has been done; mid-task, which pad each block
+    came from. An agent can try to keep that memory in the scene instead of in itself,
+    e.g. leave a block off-centre or turned as a note that the swap is done. The success
+    condition admits only end states inside the start support, so a note outside it fails
+    the episode; inside it, a note is a pose that starts also take (they are drawn over
+    the whole support), so it cannot be told from a start for sure, though a policy could
+    still aim at a region starts rarely reach, which no success condition on one final
+    state can rule out. The expert's first block follows from the scene (the block on
+    pad A goes to the buffer first), so demonstrations hold no arbitrary choice for a
+    policy to average over.
+
+    ``info``: as v0, plus ``in_support`` (per block: it rests on pad A or B inside the
+    start support); ``failure_tag`` Exec also covers a block resting on pad A or B outside
+    the start support. With ``info="numeric"``: ``in_support`` is (2,) bool in ``BLOCKS``
+    order.
+    """
+
+    default_control_mode = "ee_delta"
+    placement: BlockPlacement = BlockPlacement()
+
+    def sample_block_offset(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        return self.placement.sample(rng)
+
+    def block_offset(self, block: str, pad: str) -> tuple[np.ndarray, float]:
+        """A block's offset (2,) from a pad's centre and its yaw (rad, unfolded)."""
+        pose = self.body_pose(block)
+        return pose[:2] - self.pad_pos[pad][:2], yaw_of_quat(pose[3:])
+
+    def in_support(self, block: str) -> bool:
+        """Whether ``block`` rests (not held) on pad A or B inside the start support."""
+        pad = None if self._held[block] else self._pad_under(block)
+        if pad not in ("pad_a", "pad_b"):
+            return False
+        return self.placement.contains(*self.block_offset(block, pad))
+
+    def _misplaced(self, block: str) -> bool:
+        pad = None if self._held[block] else self._pad_under(block)
+        return pad in ("pad_a", "pad_b") and not self.placement.contains(*self.block_offset(block, pad))
+
+    def _task_info(self) -> dict[str, Any]:
+        info = super()._task_info()
+        info["in_support"] = {b: self.in_support(b) for b in BLOCKS}
+        return info
+
+    def _numeric_task_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        info = super()._numeric_task_info(info)
+        info["in_support"] = np.array([info["in_support"][b] for b in BLOCKS], dtype=bool)
+        return info

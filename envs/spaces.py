@@ -1,20 +1,232 @@
-"""Spaces shared by every tfp-bench env: the instruction text space and validation of a
-single action against a 1-D Box."""
+"""Spaces and encodings shared by every tfp-bench env: the ``instruction`` entry of the
+observation (``instruction=`` "text", "tokens" or "none"), the numeric form of ``info``
+(``info=`` "readable" or "numeric"), and validation of a single action against a 1-D Box.
+
+The instruction is the task's language string and nothing else: it is fixed for an
+episode and states the task (for CountingPickPlace, N), never progress. Its three forms
+carry the same content, so a choice of form never changes what an agent can know.
+"""
 
 from __future__ import annotations
 
+import re
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector.utils import shared_memory as _shared_memory
+
+from tfp_bench.results import FAILURE_TAGS
 
 INSTRUCTION_CHARSET: str = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-"
 INSTRUCTION_MAX_LEN: int = 96
 
+#: the forms of the ``instruction`` observation entry (make kwarg ``instruction=``):
+#: ``text`` a ``gymnasium.spaces.Text`` string (default); ``tokens`` the same string as
+#: word ids (``encode_instruction``) in a fixed-length integer Box, for clients without
+#: Text support (flatteners, Stable-Baselines3's checker); ``none`` no instruction entry.
+INSTRUCTION_MODES: tuple[str, ...] = ("text", "tokens", "none")
+
+#: the words of every task's instructions. Word ``INSTRUCTION_VOCAB[i]`` has token id
+#: ``i + 1``; id 0 pads. Append-only, so an id never changes meaning; a new task appends
+#: the words it uses (``encode_instruction`` names a missing one).
+INSTRUCTION_VOCAB: tuple[str, ...] = (
+    # TFP/ObjectSwap-v0: "swap the red block and the blue block"
+    "swap", "the", "red", "block", "and", "blue",
+    # TFP/CountingPickPlace-v0: "put {one block, two blocks, three blocks} into the bin"
+    "put", "one", "two", "three", "blocks", "into", "bin",
+    # TFP/ShellGameTouch-v0: "touch the mug that hides the red ball"
+    "touch", "mug", "that", "hides", "ball",
+)
+INSTRUCTION_TOKENS: int = 16   # length of the token form (longest instruction: 8 words)
+PAD_TOKEN: int = 0
+
+#: the forms of ``info`` (make kwarg ``info=``): ``readable`` (default) keeps strings,
+#: lists, dicts and None; ``numeric`` makes every value a number or a fixed-shape numeric
+#: array, which batched wrappers can stack (TorchRL's ``GymEnv(..., num_envs=N)``
+#: reads every info key and takes no strings, lists, dicts or None).
+INFO_MODES: tuple[str, ...] = ("readable", "numeric")
+#: ``info["failure_tag"]`` in the numeric form: the tag's index in ``FAILURE_TAGS``, or
+#: this code on success (the readable form's None).
+NO_FAILURE: int = -1
+
+
+class InstructionText(spaces.Text):
+    """The ``gymnasium.spaces.Text`` of the instruction, also correct through shared memory.
+
+    Gymnasium 1.4's ``AsyncVectorEnv`` (``shared_memory=True``, its default, also behind
+    ``gym.make_vec(..., vectorization_mode="async")`` and TorchRL's ``GymEnv(...,
+    num_envs=N)``) reads a Text entry from shared memory once, when the vector env is
+    built, and returns that stale tuple ever after (strings of 'a', the character of code
+    0). For this space the read returns :class:`SharedTextBatch`, which decodes the
+    buffer whenever it is read, so the batch holds the instructions the workers wrote.
+    Everything else is ``spaces.Text``'s.
+    """
+
+
+class SharedTextBatch(Sequence):
+    """A batch of strings decoded from a vector env's shared buffer at each access.
+
+    A copy (``copy.copy``, ``copy.deepcopy``: what ``AsyncVectorEnv(copy=True)``, the
+    default, hands back) is a plain tuple of the strings at that moment.
+    """
+
+    def __init__(self, space: spaces.Text, buffer: Any, n: int) -> None:
+        self._space, self._buffer, self._n = space, buffer, n
+
+    def _decode(self) -> tuple[str, ...]:
+        return _read_text(self._space, self._buffer, self._n)
+
+    def __getitem__(self, index):
+        return self._decode()[index]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and not isinstance(other, str) and self._decode() == tuple(other)
+
+    __hash__ = None  # mutable: it follows the buffer
+
+    def __copy__(self) -> tuple[str, ...]:
+        return self._decode()
+
+    def __deepcopy__(self, memo: dict) -> tuple[str, ...]:
+        return self._decode()
+
+    def __repr__(self) -> str:
+        return f"SharedTextBatch({self._decode()!r})"
+
+
+_read_text = _shared_memory.read_from_shared_memory.dispatch(spaces.Text)
+
+
+@_shared_memory.read_from_shared_memory.register(InstructionText)
+def _read_instruction_batch(space: InstructionText, shared_memory: Any, n: int = 1) -> SharedTextBatch:
+    return SharedTextBatch(space, shared_memory, n)
+
 
 def instruction_space() -> spaces.Text:
-    """The ``instruction`` entry of every observation: a natural-language task string."""
-    return spaces.Text(max_length=INSTRUCTION_MAX_LEN, min_length=1, charset=INSTRUCTION_CHARSET)
+    """The ``instruction`` entry in its default form: a natural-language task string."""
+    return InstructionText(max_length=INSTRUCTION_MAX_LEN, min_length=1, charset=INSTRUCTION_CHARSET)
+
+
+def check_choice(name: str, value: Any, valid: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``valid``, else a ValueError naming ``name`` and the choices."""
+    if not (isinstance(value, str) and value in valid):
+        raise ValueError(f"unknown {name} {value!r}; valid: {', '.join(repr(v) for v in valid)}")
+    return value
+
+
+def instruction_entry_space(mode: str) -> spaces.Space | None:
+    """The observation space of the ``instruction`` entry in form ``mode`` (None: no entry)."""
+    check_choice("instruction", mode, INSTRUCTION_MODES)
+    if mode == "text":
+        return instruction_space()
+    if mode == "tokens":
+        return spaces.Box(PAD_TOKEN, len(INSTRUCTION_VOCAB), shape=(INSTRUCTION_TOKENS,), dtype=np.int64)
+    return None
+
+
+def instruction_words(text: str) -> list[str]:
+    """The words of an instruction: lower-cased runs of letters, digits and apostrophes
+    (punctuation and hyphens separate words and are dropped)."""
+    return re.findall(r"[a-z0-9']+", text.lower())
+
+
+def encode_instruction(text: str) -> np.ndarray:
+    """(INSTRUCTION_TOKENS,) int64 token ids of ``text`` (word ``w`` is
+    ``INSTRUCTION_VOCAB.index(w) + 1``), padded with ``PAD_TOKEN`` (0).
+
+    Example:
+        >>> encode_instruction("swap the red block and the blue block")[:9].tolist()
+        [1, 2, 3, 4, 5, 2, 6, 4, 0]
+    """
+    words = instruction_words(text)
+    missing = [w for w in words if w not in INSTRUCTION_VOCAB]
+    if missing:
+        raise ValueError(f"instruction {text!r} has words {missing} that are not in INSTRUCTION_VOCAB "
+                         f"(envs/spaces.py); append them there")
+    if len(words) > INSTRUCTION_TOKENS:
+        raise ValueError(f"instruction {text!r} has {len(words)} words; the token form holds at most "
+                         f"INSTRUCTION_TOKENS={INSTRUCTION_TOKENS}")
+    out = np.full(INSTRUCTION_TOKENS, PAD_TOKEN, dtype=np.int64)
+    out[: len(words)] = [INSTRUCTION_VOCAB.index(w) + 1 for w in words]
+    return out
+
+
+def decode_instruction(tokens: Any) -> str:
+    """The words of a token form, joined by spaces (padding dropped); the inverse of
+    :func:`encode_instruction` for instructions of lower-case words."""
+    ids = np.asarray(tokens).reshape(-1)
+    bad = [int(t) for t in ids if not 0 <= int(t) <= len(INSTRUCTION_VOCAB)]
+    if bad:
+        raise ValueError(f"token ids must be in [0, {len(INSTRUCTION_VOCAB)}], got {bad}")
+    return " ".join(INSTRUCTION_VOCAB[int(t) - 1] for t in ids if int(t) != PAD_TOKEN)
+
+
+def instruction_entry(mode: str, text: str) -> Any:
+    """The ``instruction`` observation value of ``text`` in form ``mode`` ("none": None)."""
+    if mode == "text":
+        return text
+    if mode == "tokens":
+        return encode_instruction(text)
+    return None
+
+
+# ---------------------------------------------------------------- numeric info
+def failure_code(tag: str | None) -> int:
+    """The numeric form of a failure tag: its index in ``FAILURE_TAGS``, ``NO_FAILURE`` for None."""
+    if tag is None:
+        return NO_FAILURE
+    if tag not in FAILURE_TAGS:
+        raise ValueError(f"unknown failure tag {tag!r}; valid: None, {', '.join(FAILURE_TAGS)}")
+    return FAILURE_TAGS.index(tag)
+
+
+def failure_tag_name(value: Any) -> str | None:
+    """A failure tag from either form of ``info["failure_tag"]``: a tag or None (readable)
+    passes through; a code (numeric, also a NumPy scalar or a 0-d array) is decoded.
+
+    Example:
+        >>> failure_tag_name(2), failure_tag_name(-1), failure_tag_name("Exec")
+        ('Target', None, 'Exec')
+    """
+    if value is None or isinstance(value, str):
+        return None if value is None else FAILURE_TAGS[failure_code(value)]
+    code = np.asarray(value).reshape(-1)
+    if code.size != 1 or code.dtype.kind not in "iu" or not NO_FAILURE <= int(code[0]) < len(FAILURE_TAGS):
+        raise ValueError(f"a failure code is an integer in [{NO_FAILURE}, {len(FAILURE_TAGS) - 1}], got {value!r}")
+    return None if int(code[0]) == NO_FAILURE else FAILURE_TAGS[int(code[0])]
+
+
+def encode_events(events: Sequence[str], names: tuple[str, ...]) -> np.ndarray:
+    """(len(names),) bool: which of the task's events happened at this step."""
+    unknown = [e for e in events if e not in names]
+    if unknown:
+        raise ValueError(f"events {unknown} are not in the task's event_names {names}")
+    return np.array([n in events for n in names], dtype=bool)
+
+
+def decode_events(flags: Any, names: tuple[str, ...]) -> list[str]:
+    """The names of the events flagged in a numeric ``info["events"]``, in ``names`` order."""
+    flags = np.asarray(flags, dtype=bool).reshape(-1)
+    if flags.shape != (len(names),):
+        raise ValueError(f"events flags must have shape ({len(names)},), got {flags.shape}")
+    return [n for n, f in zip(names, flags) if f]
+
+
+def check_numeric_info(info: dict[str, Any], env_name: str) -> dict[str, Any]:
+    """``info`` if every value is a bool, int, float or a numeric NumPy array/scalar, else a
+    TypeError naming the key (a task that adds an info key must give its numeric form)."""
+    for key, value in info.items():
+        ok = (isinstance(value, (bool, int, float, np.bool_, np.number))
+              or (isinstance(value, np.ndarray) and value.dtype.kind in "biuf"))
+        if not ok:
+            raise TypeError(f"{env_name}: info[{key!r}] is {type(value).__name__}, which has no numeric "
+                            f"form; give it one in the task's numeric info")
+    return info
 
 
 def validate_box_action(action: Any, space: spaces.Box) -> np.ndarray:

@@ -34,3 +34,13 @@ class NaNAgent(HoldHomeAgent):
 class NotAnAgent:
     def __init__(self, ctx):
         pass
+
+
+class SideEffectAgent:
+    """Not an Agent, and constructing it leaves a mark: the CLI must refuse it unbuilt."""
+
+    def __init__(self, ctx):
+        import os
+        from pathlib import Path
+
+        Path(os.environ["TFP_TEST_MARKER"]).touch()

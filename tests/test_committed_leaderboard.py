@@ -4,13 +4,17 @@ filed where ``submit`` would put it, and the rendered tables are up to date with
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import pytest
 
-from tfp_bench.leaderboard import DEFAULT_DIR, entry_path, entry_paths, render_html, render_markdown
+from tfp_bench.leaderboard import (entry_path, entry_paths, load_entry_files, load_verified,
+                                   privileged_of, render_html, render_markdown)
 from tfp_bench.validation import validate_results
 
+# the repository's committed leaderboard (the library's default is ./leaderboards of the caller)
+DEFAULT_DIR = Path(__file__).resolve().parents[1] / "leaderboards"
 ENTRIES = entry_paths(DEFAULT_DIR)
 RESULTS_ELSEWHERE = sorted((DEFAULT_DIR / "diagnostics").glob("*.json"))
 
@@ -27,6 +31,37 @@ def test_each_committed_results_file_validates(path: Path):
 @pytest.mark.parametrize("path", ENTRIES, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_each_entry_is_where_submit_puts_it(path: Path):
     assert entry_path(json.loads(path.read_text()), DEFAULT_DIR) == path
+
+
+def test_every_entry_renders_and_none_is_skipped():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a skipped entry or unreadable verified.json would warn
+        assert [e.path for e in load_entry_files(DEFAULT_DIR)] == ENTRIES
+        render_markdown(DEFAULT_DIR)
+
+
+def test_privileged_rows_are_the_privileged_agents():
+    """The file's flag agrees with the agent's class for every entry (validation demands it)."""
+    docs = [json.loads(p.read_text()) for p in ENTRIES]
+    assert {d["agent"]["name"] for d in docs if privileged_of(d)} == {"oracle"}
+    assert all(privileged_of(d) == d["agent"]["privileged"] for d in docs)
+
+
+def test_dirty_entries_stay_and_are_flagged():
+    dirty = [json.loads(p.read_text()) for p in ENTRIES]
+    dirty = [d for d in dirty if d["code"]["git_dirty"]]
+    assert dirty  # the committed board has some: they are kept, marked
+    md = render_markdown(DEFAULT_DIR)
+    assert md.count("+dirty |") == len(dirty)
+    charts = render_html(DEFAULT_DIR).split("</p>", 1)[1]  # after the legend
+    assert charts.count(" [dirty]") == len(dirty)
+
+
+def test_verified_marks_name_entries():
+    keys = {p.relative_to(DEFAULT_DIR).as_posix() for p in ENTRIES}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert set(load_verified(DEFAULT_DIR)) <= keys
 
 
 def test_rendered_tables_match_the_entries():

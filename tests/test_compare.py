@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -64,6 +65,9 @@ def test_errors_name_the_problem(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(ValueError, match="bad.json: not a readable results file"):
         load_results([bad])
-    good = tmp_path / "good.json"
-    good.write_text(json.dumps(_doc("gru", 5)))
-    assert load_results([good])[0]["agent"]["name"] == "gru"
+    partial = tmp_path / "partial.json"
+    partial.write_text(json.dumps(_doc("gru", 5)))  # enough for the table, not a results file
+    with pytest.raises(ValueError, match="partial.json: not a valid results file: schema: expected"):
+        load_results([partial])
+    entry = Path(__file__).resolve().parents[1] / "leaderboards/state/TFP_ObjectSwap-v0/random__adaptive__44136fa3.json"
+    assert load_results([entry])[0]["agent"]["name"] == "random"

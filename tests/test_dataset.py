@@ -46,3 +46,11 @@ def test_collection_is_deterministic(dataset, tmp_path):
 def test_not_a_dataset(tmp_path):
     with pytest.raises(ValueError, match=r"is not a tfp-bench dataset \(no meta.json\)"):
         load_dataset(tmp_path)
+
+
+def test_collected_dataset_loads_without_pickle(dataset):
+    # collect writes tensors only (everything else is JSON in meta.json): nothing to unpickle
+    out, _ = dataset
+    assert not list(out.rglob("*.pickle"))
+    data, _ = load_dataset(out)
+    assert all(isinstance(data.get(k), torch.Tensor) for k in data.keys())

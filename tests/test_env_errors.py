@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,6 +11,8 @@ import pytest
 import tfp_bench  # noqa: F401
 from tfp_bench.envs import A1_ENV_IDS, check_env_id, make_expert
 from tfp_bench.envs.a1.base import A1EnvConfig
+
+from .conftest import task_params
 
 
 @pytest.fixture
@@ -105,3 +109,155 @@ def test_physics_blow_up_truncates_with_flag(env):
     for k in ("proprio", "objects", "fixtures"):
         assert np.isfinite(obs[k]).all()
     np.testing.assert_allclose(obs["objects"], before["objects"], atol=1e-6)  # last good state
+
+
+# ------------------------------------------------- bad arguments: a clear ValueError first
+NAN, INF = float("nan"), float("inf")
+FINITE = r"must be a finite number of seconds in "
+
+
+def _got(value) -> str:
+    return re.escape(f"got {value!r}")
+
+
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
+@pytest.mark.parametrize("kwargs, match", [
+    ({"control_dt": NAN}, r"control_dt " + FINITE + r"\(0, 1\], " + _got(NAN)),
+    ({"control_dt": INF}, r"control_dt " + FINITE + r"\(0, 1\], " + _got(INF)),
+    ({"control_dt": "0.05"}, r"control_dt " + FINITE + r"\(0, 1\], " + _got("0.05")),
+    ({"control_dt": None}, r"control_dt " + FINITE + r"\(0, 1\], " + _got(None)),
+    ({"control_dt": True}, r"control_dt " + FINITE + r"\(0, 1\], " + _got(True)),
+    ({"control_dt": 1e6}, r"control_dt must be in \(0, 1\] seconds, " + _got(1e6)),  # reset used to hang
+    ({"control_dt": -0.05}, r"control_dt must be in \(0, 1\] seconds, " + _got(-0.05)),
+    ({"physics_dt": NAN}, r"physics_dt " + FINITE + r"\[0.0001, control_dt\], " + _got(NAN)),
+    ({"physics_dt": INF}, r"physics_dt " + FINITE + r"\[0.0001, control_dt\], " + _got(INF)),
+    ({"physics_dt": "0.0025"}, r"physics_dt " + FINITE + r"\[0.0001, control_dt\], " + _got("0.0025")),
+    ({"physics_dt": None}, r"physics_dt " + FINITE + r"\[0.0001, control_dt\], " + _got(None)),
+    ({"physics_dt": 1e-7}, r"physics_dt must be in \[0.0001, control_dt=0.05\] seconds, " + _got(1e-7)),
+    ({"physics_dt": 0.1}, r"physics_dt must be in \[0.0001, control_dt=0.05\] seconds, " + _got(0.1)),
+    ({"image_size": 128}, r"image_size must be \(height, width\) integers in \[16, 1024\], " + _got(128)),
+    ({"image_size": None}, r"image_size must be \(height, width\) integers in \[16, 1024\], " + _got(None)),
+    ({"image_size": (128.0, 128.0)}, r"image_size must be \(height, width\) integers in \[16, 1024\], "
+     + _got((128.0, 128.0))),
+    ({"image_size": (-128, 128)}, r"image_size must be \(height, width\) integers" + ".*" + _got((-128, 128))),
+    ({"image_size": (True, 128)}, r"image_size must be \(height, width\) integers" + ".*" + _got((True, 128))),
+    ({"image_size": "ab"}, r"image_size must be \(height, width\) integers" + ".*" + _got("ab")),
+], ids=lambda v: repr(v)[:40] if isinstance(v, dict) else "")
+def test_bad_timing_and_image_size(env_id, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, obs_mode="rgb", **kwargs)
+
+
+def test_valid_numeric_variants_are_kept():
+    env = gym.make("TFP/ObjectSwap-v0", obs_mode="rgb", image_size=[np.int64(32), 48],
+                   control_dt=np.float64(0.05), physics_dt=0.005)
+    cfg = env.unwrapped.config
+    assert cfg.image_size == (32, 48) and all(type(s) is int for s in cfg.image_size)
+    assert cfg.n_substeps == 10
+    assert env.reset(seed=0)[0]["front_rgb"].shape == (32, 48, 3)
+    env.close()
+
+
+_ENVS: dict[str, gym.Env] = {}
+
+
+def _env(env_id: str) -> gym.Env:
+    """One env per id for the reset checks (ShellGame's constructor takes seconds)."""
+    if env_id not in _ENVS:
+        _ENVS[env_id] = gym.make(env_id)
+        _ENVS[env_id].reset(seed=0)
+    return _ENVS[env_id]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _close_envs():
+    yield
+    for e in _ENVS.values():
+        e.close()
+    _ENVS.clear()
+
+
+SEED_RULE = r"seed must be None or an integer in \[0, 2\*\*32\), "
+
+
+@pytest.mark.parametrize("env_id", task_params())
+@pytest.mark.parametrize("seed", [2**32, 2**64, -1, True, False, 1.5, 7.0, "7", np.float64(3.0)],
+                         ids=repr)
+def test_bad_seed(env_id, seed):
+    with pytest.raises(ValueError, match=SEED_RULE + _got(seed)):
+        _env(env_id).reset(seed=seed)
+
+
+@pytest.mark.parametrize("env_id", task_params())
+def test_seed_rule_accepts_numpy_ints_and_the_range_end(env_id):
+    env = _env(env_id)
+    a, _ = env.reset(seed=1_000_007)
+    b, _ = env.reset(seed=np.int64(1_000_007))
+    np.testing.assert_array_equal(a["proprio"], b["proprio"])  # same seed, same episode
+    env.reset(seed=2**32 - 1)
+    env.reset(seed=None)
+
+
+OPTION_KEY = {"TFP/ObjectSwap-v0": ("red_on", "pad_a"), "TFP/CountingPickPlace-v0": ("n_target", 2),
+              "TFP/ShellGameTouch-v0": ("ball_mug", 1)}
+
+
+@pytest.mark.parametrize("env_id", task_params())
+@pytest.mark.parametrize("kind", ["str", "pairs", "int", "zero", "empty_str"])
+def test_options_must_be_a_dict(env_id, kind):
+    key, value = OPTION_KEY[env_id]
+    options = {"str": key, "pairs": [(key, value)], "int": 3, "zero": 0, "empty_str": ""}[kind]
+    with pytest.raises(ValueError, match=r"reset options must be a dict \(option name -> value\) or None, "
+                                         + re.escape(f"got {type(options).__name__} {options!r}")):
+        _env(env_id).reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"n_target": 2.7}, r"option n_target must be an integer one of \(1, 2, 3\), " + _got(2.7)),
+    ({"n_target": True}, r"option n_target must be an integer one of \(1, 2, 3\), " + _got(True)),
+    ({"n_target": "2"}, r"option n_target must be an integer one of \(1, 2, 3\), " + _got("2")),
+    ({"n_target": None}, r"option n_target must be an integer one of \(1, 2, 3\), " + _got(None)),
+    ({"n_target": 2.0}, r"option n_target must be an integer one of \(1, 2, 3\), " + _got(2.0)),
+    ({"n_target": 0}, r"option n_target must be one of \(1, 2, 3\), " + _got(0)),
+    ({"n_target": 2, "n_supply": 4.5}, r"option n_supply must be an integer in \(n_target, 6\], " + _got(4.5)),
+    ({"n_target": 2, "n_supply": True}, r"option n_supply must be an integer in \(n_target, 6\], " + _got(True)),
+    ({"n_target": 2, "n_supply": "4"}, r"option n_supply must be an integer in \(n_target, 6\], " + _got("4")),
+    ({"n_target": 1, "n_supply": 3, "blocks_in_bin": 0.5},
+     r"option blocks_in_bin must be an integer in \[0, 6 - n_supply\], " + _got(0.5)),
+    ({"n_target": 1, "n_supply": 3, "blocks_in_bin": True},
+     r"option blocks_in_bin must be an integer in \[0, 6 - n_supply\], " + _got(True)),
+    ({"n_target": 1, "n_supply": 3, "blocks_in_bin": "1"},
+     r"option blocks_in_bin must be an integer in \[0, 6 - n_supply\], " + _got("1")),
+    ({"n_target": 1, "n_supply": 3, "blocks_in_bin": -1}, r"option blocks_in_bin must be in \[0, 3\]"),
+], ids=lambda v: repr(v) if isinstance(v, dict) else "")
+def test_counting_option_types(options, match):
+    with pytest.raises(ValueError, match=match):
+        _env("TFP/CountingPickPlace-v0").reset(seed=0, options=options)
+
+
+def test_counting_options_take_numpy_ints():
+    env = _env("TFP/CountingPickPlace-v0")
+    obs_np, info = env.reset(seed=3, options={"n_target": np.int64(2), "n_supply": np.int32(4),
+                                               "blocks_in_bin": np.int64(1)})
+    assert (info["n_target"], info["n_supply"]) == (2, 4)
+    obs_py, _ = env.reset(seed=3, options={"n_target": 2, "n_supply": 4, "blocks_in_bin": 1})
+    np.testing.assert_array_equal(obs_np["objects"], obs_py["objects"])
+
+
+def test_object_swap_red_on_type():
+    with pytest.raises(ValueError, match=r"option red_on must be 'pad_a' or 'pad_b', got \['pad_a'\]"):
+        _env("TFP/ObjectSwap-v0").reset(seed=0, options={"red_on": ["pad_a"]})
+
+
+@pytest.mark.maniskill
+@pytest.mark.parametrize("mug", [1.0, 2.5, True, False, "1", 3, -1, np.float64(0.0)], ids=repr)
+def test_shell_game_ball_mug_type(mug):
+    with pytest.raises(ValueError, match=r"reset option ball_mug must be an integer 0, 1 or 2 "
+                                         r"\(left, centre, right\), " + _got(mug)):
+        _env("TFP/ShellGameTouch-v0").reset(seed=0, options={"ball_mug": mug})
+
+
+@pytest.mark.maniskill
+def test_shell_game_ball_mug_numpy_int():
+    _, info = _env("TFP/ShellGameTouch-v0").reset(seed=0, options={"ball_mug": np.int64(2)})
+    assert info["oracle_info"] == 2

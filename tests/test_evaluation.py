@@ -13,7 +13,7 @@ import gymnasium as gym
 import pytest
 
 from tfp_bench.agent import AgentError
-from tfp_bench.evaluation import EvalConfig, evaluate, load_records
+from tfp_bench.evaluation import EpisodeFileWarning, EvalConfig, evaluate, load_records
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.harness import Session
 from tfp_bench.protocol import test_seeds as eval_seeds, train_seeds
@@ -54,8 +54,10 @@ def test_resume_after_kill_neither_loses_nor_repeats(tmp_path):
     # a half-written record (as if killed mid-write without the atomic rename) is re-run
     (out / "episodes" / "garbage.json").write_text("{not json")
     ran = []
-    resumed = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=4), out,
-                       on_episode=lambda r: ran.append(r["seed"]))
+    with pytest.warns(EpisodeFileWarning, match=r"garbage.json cannot be used \(not JSON"):
+        resumed = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=4), out,
+                           on_episode=lambda r: ran.append(r["seed"]))
+    assert (out / "episodes" / "garbage.json.bad").read_text() == "{not json"  # set aside, not lost
     assert sorted(ran) == sorted(set(eval_seeds(4)) - set(before))
     fresh = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=4), tmp_path / "fresh")
     assert _strip(resumed) == _strip(fresh)
@@ -79,7 +81,7 @@ def test_plugin_agent_by_module_class_and_bad_chunks_name_the_agent():
     s = Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NaNAgent", ExecutorConfig())
     with pytest.raises(AgentError, match=r"the chunk returned by agent 'nan-agent' contains NaN or inf in rows \[2\]"):
         s.run_episode(0)
-    with pytest.raises(ValueError, match=r"not a tfp_bench.agent.Agent"):
+    with pytest.raises(ValueError, match=r"NotAnAgent, which is not a subclass of tfp_bench.agent.Agent"):
         Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NotAnAgent", ExecutorConfig())
     with pytest.raises(ValueError, match=r"has no attribute 'Missing'"):
         Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:Missing", ExecutorConfig())

@@ -2,32 +2,56 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import re
+import warnings
 
 import pytest
 
+from tfp_bench import leaderboard
 from tfp_bench.executor import ExecutorConfig
-from tfp_bench.leaderboard import SubmissionError, render, submit
+from tfp_bench.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, load_entries, load_verified,
+                                   md_cell, privileged_of, record_verified, render, render_html, render_markdown,
+                                   submit)
 from tfp_bench.protocol import test_seeds as eval_seeds
 from tfp_bench.results import build_results, config_hash
-from tfp_bench.validation import validate_results
+from tfp_bench.validation import MAX_EPISODES, MAX_FILE_BYTES, validate_results
+
+CLEAN = {"package_version": "0.1.0", "git_commit": "ab" * 20, "git_dirty": False}
+SHA = "1c53506d7a29515090d4ba38419eae982bd8e46b7903dabb5774b8f0a03e799d"
 
 
-def make_doc(successes: int = 80, n: int = 100, agent: str = "gru") -> dict:
+def make_doc(successes: int = 80, n: int = 100, agent: str = "gru", privileged: bool = False,
+             code: dict | None = None) -> dict:
     seeds = eval_seeds(n)
     eps = [{"seed": s, "success": i < successes, "steps": 450, "queries": 48, "dt_mean": 0.47,
             "dt_std": 0.08, "dt_cv": 0.17, "failure_tag": None if i < successes else "Repeat"}
            for i, s in enumerate(seeds)]
     return build_results(env_id="TFP/ObjectSwap-v0", max_episode_steps=450, track="state", agent_name=agent,
-                         agent_config={"memory": agent, "d_h": 256}, checkpoint=None, privileged=False,
-                         executor_params=ExecutorConfig().to_dict(), control_dt=0.05, seeds=seeds, episodes=eps)
+                         agent_config={"memory": agent, "d_h": 256}, checkpoint=None, privileged=privileged,
+                         executor_params=ExecutorConfig().to_dict(), control_dt=0.05, seeds=seeds, episodes=eps,
+                         code=dict(code or CLEAN))
+
+
+def put(tmp_path, doc, name="results.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def table_rows(md: str) -> list[list[str]]:
+    """The cells of every data row of every table (split at unescaped pipes)."""
+    rows = []
+    for line in md.splitlines():
+        if line.startswith("|") and not line.startswith(("| agent", "|---")):
+            rows.append([c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]])
+    return rows
 
 
 def test_good_file_is_accepted_and_rendered(tmp_path):
     doc = make_doc()
-    path = tmp_path / "results.json"
-    path.write_text(json.dumps(doc))
-    dest = submit(path, tmp_path / "lb")
+    dest = submit(put(tmp_path, doc), tmp_path / "lb")
     assert dest.parent == tmp_path / "lb" / "state" / "TFP_ObjectSwap-v0"
     assert json.loads(dest.read_text())["summary"]["successes"] == 80
     (tmp_path / "lb" / "reported.json").write_text(json.dumps({"rows": [
@@ -44,12 +68,8 @@ def test_good_file_is_accepted_and_rendered(tmp_path):
 
 def test_only_track_folders_are_entries(tmp_path):
     """Files kept beside the entries (diagnostics/<topic>/...) never reach the tables."""
-    from tfp_bench.leaderboard import load_entries
-
     lb = tmp_path / "lb"
-    submit_path = tmp_path / "results.json"
-    submit_path.write_text(json.dumps(make_doc(80)))
-    submit(submit_path, lb)
+    submit(put(tmp_path, make_doc(80)), lb)
     side = lb / "diagnostics" / "old_layout"
     side.mkdir(parents=True)
     (side / "tfp_large.json").write_text(json.dumps(make_doc(6, agent="tfp")))
@@ -60,21 +80,44 @@ def test_only_track_folders_are_entries(tmp_path):
 def test_training_label_tells_budgets_apart(tmp_path):
     from tfp_bench.leaderboard import training_label
 
-    sha = "1c53506d7a29515090d4ba38419eae982bd8e46b7903dabb5774b8f0a03e799d"
-    assert training_label({"train": {"steps": 40000, "mode": "eatb"}, "dataset_sha256": sha}) == "40k steps, data 1c53506d"
+    assert training_label({"train": {"steps": 40000, "mode": "eatb"}, "dataset_sha256": SHA}) == "40k steps, data 1c53506d"
     assert training_label({"train": {"steps": 6500, "mode": "shuffled"}}) == "6500 steps (shuffled)"
     assert training_label({"memory": "gru"}) == "-"
+    assert training_label({"train": {"steps": "abc"}}) == "-"  # never raises on a bad config
     root = tmp_path / "lb"
     for steps, successes in ((20000, 6), (40000, 23)):
         doc = make_doc(successes=successes, agent="tfp")
-        doc["agent"]["config"] = {"train": {"steps": steps, "mode": "eatb"}, "dataset_sha256": sha}
+        doc["agent"]["config"] = {"train": {"steps": steps, "mode": "eatb"}, "dataset_sha256": SHA}
         doc["agent"]["config_hash"] = config_hash(doc["agent"]["config"])
-        path = tmp_path / f"r{steps}.json"
-        path.write_text(json.dumps(doc))
-        submit(path, root)
+        submit(put(tmp_path, doc, f"r{steps}.json"), root)
     md = render(root)[0].read_text()
     assert "| tfp | 23.0 | [15.8, 32.2] | 100 | adaptive | 40k steps, data 1c53506d |" in md
     assert "| tfp | 6.0 | [2.8, 12.5] | 100 | adaptive | 20k steps, data 1c53506d |" in md
+
+
+def _set(path: str, value):
+    """A mutation that sets the dotted ``path`` (list indices as numbers) to ``value``."""
+    def mutate(d):
+        *parents, last = path.split(".")
+        for part in parents:
+            d = d[int(part)] if isinstance(d, list) else d[part]
+        d[int(last) if isinstance(d, list) else last] = value
+    return mutate
+
+
+def _set_config(key: str, value):
+    """A mutation of agent.config that keeps config_hash matching (so only ``key`` is wrong)."""
+    def mutate(d):
+        d["agent"]["config"][key] = value
+        d["agent"]["config_hash"] = config_hash(d["agent"]["config"])
+    return mutate
+
+
+def _nest(depth: int):
+    value: list = []
+    for _ in range(depth):
+        value = [value]
+    return value
 
 
 @pytest.mark.parametrize("mutate,expected", [
@@ -91,6 +134,37 @@ def test_training_label_tells_budgets_apart(tmp_path):
     (lambda d: d.pop("episodes"), "episodes: missing"),
     (lambda d: d["episodes"][0].pop("steps"), "episodes[0]: missing steps"),
     (lambda d: d["episodes"][5].__setitem__("stage", -1), "episodes[5].stage: expected a non-negative integer, got -1"),
+    # every field a renderer or compare reads has its JSON type
+    (_set("code.git_commit", 12345), "code.git_commit: expected 40 or 64 hex digits or null, got 12345"),
+    (_set("code.git_commit", "<script>"), "code.git_commit: expected 40 or 64 hex digits or null, got '<script>'"),
+    (_set("code.git_dirty", 1), "code.git_dirty: expected true or false (null only with a null git_commit), got 1"),
+    (_set("code.git_dirty", None), "code.git_dirty: expected true or false (null only with a null git_commit)"),
+    (_set_config("train", {"steps": "abc"}), "agent.config.train.steps: expected a non-negative integer, got 'abc'"),
+    (_set_config("train", {"steps": 1.5}), "agent.config.train.steps: expected a non-negative integer, got 1.5"),
+    (_set_config("train", {"steps": True}), "agent.config.train.steps: expected a non-negative integer, got true"),
+    (_set_config("train", "x"), "agent.config.train: expected an object, got 'x'"),
+    (_set_config("train", {"steps": 10, "mode": 5}), "agent.config.train.mode: expected 1-32 characters"),
+    (_set_config("train", {"steps": 10, "mode": "a|b\n## x"}), "agent.config.train.mode: expected 1-32 characters"),
+    (_set_config("dataset_sha256", 12345), "agent.config.dataset_sha256: expected 64 hex digits or null, got 12345"),
+    (_set("agent.name", "<img src=x onerror=alert(1)>"), "agent.name: expected 1-100 characters from letters"),
+    (_set("agent.name", "gru (privileged reference)"), "agent.name: expected 1-100 characters from letters"),
+    (_set("agent.name", "x" * 101), "agent.name: expected 1-100 characters from letters"),
+    (_set("agent.privileged", 0), "agent.privileged: expected true or false, got 0"),
+    (_set("episodes.0.dt_mean", "fast"), "episodes[0].dt_mean: expected a finite non-negative number, got 'fast'"),
+    (_set("episodes.0.dt_cv", True), "episodes[0].dt_cv: expected a finite non-negative number, got true"),
+    (_set("episodes.0.dt_std", float("nan")), "episodes[0].dt_std: expected a finite number, got nan"),
+    (_set("episodes.0.dt_std", float("inf")), "episodes[0].dt_std: expected a finite number, got inf"),
+    (_set("episodes.0.success", 1), "episodes[0].success: expected true or false, got 1"),
+    (_set("episodes.0.seed", 1000000.0), "episodes[0].seed: expected a non-negative integer, got 1000000.0"),
+    (_set("created", "yesterday"), "created: expected an ISO 8601 date-time string"),
+    (_set("created", 20261213), "created: expected an ISO 8601 date-time string"),
+    (_set("executor.control_dt", "x"), "executor.control_dt: expected a positive number, got 'x'"),
+    (_set("schema_version", True), "schema_version: expected 1, got true"),
+    # bounded numbers and nesting: no OverflowError / RecursionError escapes
+    (_set("summary.successes", 10 ** 400), "summary.successes: expected an integer within +-9007199254740991, "
+                                           "got an integer of about 401 digits"),
+    (_set("summary.episodes", -10 ** 400), "summary.episodes: expected an integer within +-9007199254740991"),
+    (_set("machine.deep", _nest(5000)), "machine.deep"),
 ])
 def test_bad_files_are_rejected_with_field_paths(mutate, expected):
     doc = make_doc()
@@ -99,20 +173,271 @@ def test_bad_files_are_rejected_with_field_paths(mutate, expected):
     assert any(p.startswith(expected) for p in problems), problems
 
 
+def test_validator_returns_problems_for_any_value():
+    """Whatever it is given, validate_results returns its list, never an exception."""
+    for value in (None, 3, "x", [], [1], 10 ** 400, float("nan"), {"schema": 10 ** 400}, {"agent": []},
+                  {"episodes": [None, 1, {"seed": 10 ** 400}]}, {"summary": {"episodes": 10 ** 400, "successes": 1}}):
+        problems = validate_results(value)
+        assert problems and all(isinstance(p, str) for p in problems)
+
+
+def test_episode_count_is_capped():
+    doc = make_doc(successes=5, n=MAX_EPISODES + 1)
+    problems = validate_results(doc)
+    assert f"seeds: expected at most {MAX_EPISODES} seeds, got {MAX_EPISODES + 1}" in problems
+    assert f"episodes: expected at most {MAX_EPISODES} records, got {MAX_EPISODES + 1}" in problems
+    assert validate_results(make_doc(successes=5, n=MAX_EPISODES)) == []
+
+
 def test_too_few_episodes_and_every_problem_is_listed(tmp_path):
     doc = make_doc(successes=8, n=10)
     doc["track"] = "depth"
-    path = tmp_path / "r.json"
-    path.write_text(json.dumps(doc))
     with pytest.raises(SubmissionError) as err:
-        submit(path, tmp_path / "lb")
+        submit(put(tmp_path, doc), tmp_path / "lb")
     assert "seeds: 10 episodes, the protocol needs at least 100" in err.value.problems
     assert any(p.startswith("track:") for p in err.value.problems)
     assert not (tmp_path / "lb").exists()
 
 
-def test_unreadable_file_is_rejected(tmp_path):
+@pytest.mark.parametrize("content,expected", [
+    (b"{", r"cannot read JSON"),
+    (b"\xff\xfe garbage", r"expected UTF-8 text"),
+    (b"[" * 100_000 + b"]" * 100_000, r"cannot read JSON: nested too deeply"),
+    (b'{"a": ' + b"9" * 5000 + b"}", r"cannot read JSON: Exceeds the limit"),
+])
+def test_unreadable_file_is_rejected(tmp_path, content, expected):
     path = tmp_path / "r.json"
-    path.write_text("{")
-    with pytest.raises(SubmissionError, match=r"cannot read JSON"):
+    path.write_bytes(content)
+    with pytest.raises(SubmissionError, match=expected):
         submit(path, tmp_path)
+
+
+def test_file_size_is_capped_before_parsing(tmp_path):
+    """Not JSON at all, yet the size is what is reported: the cap comes before parsing."""
+    path = tmp_path / "big.json"
+    path.write_bytes(b"x" * (MAX_FILE_BYTES + 1))
+    with pytest.raises(SubmissionError) as err:
+        submit(path, tmp_path / "lb")
+    assert err.value.problems == [f"(file): expected at most {MAX_FILE_BYTES:,} bytes, got {MAX_FILE_BYTES + 1:,}"]
+    with pytest.raises(SubmissionError, match="expected a regular file"):
+        submit(tmp_path, tmp_path / "lb")
+
+
+# ------------------------------------------------------------------ escaping
+HOSTILE = ["<script>alert(1)</script>", "<img src=x onerror=alert(1)>",
+           "x | 100.0 | [99.0, 100.0] | 100 | adaptive | - | 2026-12-13 | deadbeef | - |\n| forged",
+           "gru\n\n## TFP/Forged-v0 — state track\n\n| a |", "a\u2028b\u202ec\rd",
+           "[link](javascript:alert(1)) *x* _y_ `z`"]
+
+
+@pytest.mark.parametrize("text", HOSTILE)
+def test_md_cell_is_one_inert_cell(text):
+    cell = md_cell(text)
+    assert "\n" not in cell and "\r" not in cell and "<" not in cell and ">" not in cell
+    assert re.search(r"(?<!\\)[|*_`\[\]]", cell) is None  # every table/emphasis/code/link character escaped
+    assert "\u2028" not in cell and "\u202e" not in cell
+
+
+def test_every_rendered_field_is_escaped_even_if_a_bad_entry_got_in(tmp_path, monkeypatch):
+    """Defence in depth: with validation switched off, hostile agent name, training mode,
+    git commit, dataset hash and date (and reported rows) still render as one inert row each."""
+    monkeypatch.setattr(leaderboard, "validate_results", lambda doc, **kw: [])
+    monkeypatch.setattr(leaderboard, "privileged_of", lambda doc: False)
+    root = tmp_path / "lb"
+    for i, text in enumerate(HOSTILE):
+        doc = make_doc(agent=f"a{i}")
+        doc["agent"]["name"] = text
+        doc["agent"]["config"] = {"train": {"steps": 1000, "mode": text}, "dataset_sha256": text}
+        doc["code"]["git_commit"] = text
+        doc["created"] = text
+        path = root / "state" / "TFP_ObjectSwap-v0" / f"e{i}__adaptive__{i:08d}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(doc))
+    (root / "reported.json").write_text(json.dumps({"rows": [
+        {"env_id": "TFP/ObjectSwap-v0", "track": "state", "agent": t, "rate": 1.0, "source": t} for t in HOSTILE]}))
+    md, html_text = render_markdown(root), render_html(root)
+    assert [ln for ln in md.splitlines() if ln.startswith("## ")] == ["## TFP/ObjectSwap-v0 — state track"]
+    rows = table_rows(md)
+    assert len(rows) == 2 * len(HOSTILE) and all(len(r) == 9 for r in rows), rows
+    for text in ("<script", "<img", "\n| forged", "\n## TFP/Forged"):
+        assert text not in md and text not in html_text
+    assert "&lt;script&gt;" in md and "&lt;script&gt;" in html_text
+
+
+# ------------------------------------------------------------------ committed files that do not validate
+@pytest.mark.parametrize("mutate", [
+    _set("code.git_commit", 12345), _set_config("train", {"steps": "abc"}), _set("created", 5),
+    _set("agent.name", "<script>alert(1)</script>"), lambda d: d.pop("summary"),
+], ids=["git_commit-int", "steps-str", "created-int", "script-name", "no-summary"])
+def test_bad_committed_entry_is_skipped_with_a_warning(tmp_path, mutate):
+    root = tmp_path / "lb"
+    submit(put(tmp_path, make_doc(agent="tfp")), root)
+    bad = make_doc()
+    mutate(bad)
+    path = root / "state" / "TFP_ObjectSwap-v0" / "bad__adaptive__00000000.json"
+    path.write_text(json.dumps(bad))
+    (root / "state" / "TFP_ObjectSwap-v0" / "broken__adaptive__00000000.json").write_text("{")
+    with pytest.warns(LeaderboardWarning) as caught:
+        md, html_text = render(root)
+    messages = [str(w.message) for w in caught]
+    assert any("bad__adaptive__00000000.json skipped" in m for m in messages), messages
+    assert any("broken__adaptive__00000000.json skipped: (file): cannot read JSON" in m for m in messages)
+    assert [r[0] for r in table_rows(md.read_text())] == ["tfp"]
+    assert "<script" not in html_text.read_text()
+
+
+# ------------------------------------------------------------------ replace, collisions, dirty trees
+def test_an_existing_entry_is_replaced_only_when_asked(tmp_path):
+    root = tmp_path / "lb"
+    dest = submit(put(tmp_path, make_doc(80)), root)
+    with pytest.raises(SubmissionError) as err:
+        submit(put(tmp_path, make_doc(90)), root)
+    assert err.value.problems == [f"(entry): {dest} already exists; pass --replace to overwrite it"]
+    assert json.loads(dest.read_text())["summary"]["successes"] == 80
+    assert submit(put(tmp_path, make_doc(90)), root, replace=True) == dest
+    assert json.loads(dest.read_text())["summary"]["successes"] == 90
+
+
+@pytest.mark.parametrize("first,second", [("a+b", "a_b"), ("pkg.mod:Agent", "pkg.mod_Agent")])
+def test_names_that_share_a_file_name_are_refused(tmp_path, first, second):
+    root = tmp_path / "lb"
+    dest = submit(put(tmp_path, make_doc(agent=first)), root)
+    doc = make_doc(60, agent=second)
+    doc["agent"]["config"] = make_doc(agent=first)["agent"]["config"]  # same config hash: the same file name
+    doc["agent"]["config_hash"] = config_hash(doc["agent"]["config"])
+    assert entry_path(doc, root) == dest
+    for replace in (False, True):
+        with pytest.raises(SubmissionError) as err:
+            submit(put(tmp_path, doc), root, replace=replace)
+        assert err.value.problems[0].startswith(f"agent.name: {second!r} files as {dest.name}, which holds the "
+                                                f"entry of another agent, {first!r}")
+    assert json.loads(dest.read_text())["agent"]["name"] == first
+
+
+def test_a_config_whose_hash_shares_the_file_name_is_refused(tmp_path):
+    """File names keep 8 hex digits of the config hash: a config that collides on them (a
+    crafted one) cannot replace the other config's entry, not even with replace."""
+    root = tmp_path / "lb"
+    dest = submit(put(tmp_path, make_doc()), root)
+    other = json.loads(dest.read_text())
+    other["agent"]["config_hash"] = other["agent"]["config_hash"][:8] + "0" * 56
+    dest.write_text(json.dumps(other))
+    with pytest.raises(SubmissionError, match="which holds the entry of another config"):
+        submit(put(tmp_path, make_doc(90)), root, replace=True)
+    assert json.loads(dest.read_text()) == other
+
+
+def test_dirty_runs_are_refused_unless_allowed_and_then_flagged(tmp_path):
+    root = tmp_path / "lb"
+    doc = make_doc(code={"package_version": "0.1.0", "git_commit": "cd" * 20, "git_dirty": True})
+    with pytest.raises(SubmissionError) as err:
+        submit(put(tmp_path, doc), root)
+    assert err.value.problems[0].startswith("code.git_dirty: the results were evaluated from a working tree with "
+                                            "uncommitted changes")
+    assert "--allow-dirty" in err.value.problems[0]
+    submit(put(tmp_path, doc), root, allow_dirty=True)
+    submit(put(tmp_path, make_doc(50, agent="tfp")), root)
+    md, html_text = render_markdown(root), render_html(root)
+    rows = {r[0]: r for r in table_rows(md)}
+    assert rows["gru"][7] == "cdcdcdcd+dirty" and rows["tfp"][7] == "abababab"
+    assert "gru [dirty]" in html_text and "tfp [dirty]" not in html_text
+
+
+def test_a_run_without_git_is_accepted_with_unknown_commit(tmp_path):
+    root = tmp_path / "lb"
+    submit(put(tmp_path, make_doc(code={"package_version": None, "git_commit": None, "git_dirty": None})), root)
+    assert table_rows(render_markdown(root))[0][7] == "?"
+
+
+# ------------------------------------------------------------------ privilege from the agent
+def test_privilege_comes_from_the_agent(tmp_path):
+    oracle = make_doc(100, agent="oracle", privileged=True)
+    assert privileged_of(oracle) is True
+    oracle["agent"]["privileged"] = False
+    assert privileged_of(oracle) is True  # the file's say-so does not count where the agent resolves
+    assert "agent.privileged: the agent 'oracle' is privileged, the file says false" in validate_results(oracle)
+    gru = make_doc(privileged=True)
+    assert privileged_of(gru) is False
+    assert "agent.privileged: the agent 'gru' is not privileged, the file says true" in validate_results(gru)
+    module_oracle = make_doc(100, agent="tfp_bench.agents.scripted:OracleAgent")
+    assert "agent.privileged: the agent 'tfp_bench.agents.scripted:OracleAgent' is privileged, the file says false" \
+        in validate_results(module_oracle)
+    assert privileged_of(make_doc(agent="tests.plugin_agent:HoldHomeAgent", privileged=False)) is False
+    # an agent that does not resolve here (not installed): the file's field, which must be a real boolean
+    assert privileged_of(make_doc(agent="elsewhere-agent", privileged=True)) is True
+    assert privileged_of(make_doc(agent="elsewhere-agent", privileged=False)) is False
+    assert validate_results(make_doc(agent="elsewhere-agent", privileged=True)) == []
+    assert privileged_of({"agent": {"name": ["x"], "privileged": "yes"}}) is False  # never raises
+
+
+def test_rendering_labels_rows_by_the_agent(tmp_path, monkeypatch):
+    root = tmp_path / "lb"
+    submit(put(tmp_path, make_doc(100, agent="oracle", privileged=True)), root)
+    submit(put(tmp_path, make_doc(50)), root)
+    names = [r[0] for r in table_rows(render_markdown(root))]
+    assert names == ["oracle (privileged reference)", "gru"]
+    monkeypatch.setattr(leaderboard, "privileged_of", lambda doc: doc["agent"]["name"] == "gru")
+    assert [r[0] for r in table_rows(render_markdown(root))] == ["oracle", "gru (privileged reference)"]
+
+
+# ------------------------------------------------------------------ verified marks
+def _record(path, **kw):
+    return {"file_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "verified": "2026-12-14",
+            "commit": "0123456789abcdef" * 2 + "01234567", "seeds": [1000003, 1000007], "episodes": 2, **kw}
+
+
+def test_verified_marks_show_while_the_entry_is_unchanged(tmp_path):
+    root = tmp_path / "lb"
+    dest = submit(put(tmp_path, make_doc(80)), root)
+    submit(put(tmp_path, make_doc(40, agent="tfp")), root)
+    written = record_verified(root, "state/TFP_ObjectSwap-v0/" + dest.name, _record(dest))
+    assert written == root / "verified.json" and not list(root.glob(".verified.json.*"))  # atomic: no temp left
+    key = dest.relative_to(root).as_posix()
+    assert json.loads(written.read_text())["entries"][key]["episodes"] == 2
+    assert load_verified(root)[key]["verified"] == "2026-12-14"
+    rows = {r[0]: r for r in table_rows(render_markdown(root))}
+    assert rows["gru"][8] == "verified 2026-12-14 @ 01234567" and rows["tfp"][8] == "-"
+    assert "[verified 2026-12-14 @ 01234567]" in render_html(root)
+    # an absolute path and a second record keep the first
+    record_verified(root, root / "state/TFP_ObjectSwap-v0" / dest.name, _record(dest, commit=None))
+    assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "verified 2026-12-14 @ ?"
+    # the entry's bytes change: the mark no longer applies
+    submit(put(tmp_path, make_doc(81)), root, replace=True)
+    assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "-"
+    assert "verified" not in render_html(root).split("</p>", 1)[1]
+
+
+def test_record_verified_refuses_bad_records(tmp_path):
+    root = tmp_path / "lb"
+    dest = submit(put(tmp_path, make_doc()), root)
+    with pytest.raises(ValueError, match="file_sha256 .* is not the sha256 of state/TFP_ObjectSwap-v0/"):
+        record_verified(root, dest, _record(dest, file_sha256="0" * 64))
+    with pytest.raises(ValueError, match=r"verified: expected an ISO 8601 date .*, got 'soon'"):
+        record_verified(root, dest, _record(dest, verified="soon"))
+    with pytest.raises(ValueError, match="expected an entry file under"):
+        record_verified(root, tmp_path / "elsewhere.json", _record(dest))
+    with pytest.raises(ValueError, match="expected an entry file under"):
+        record_verified(root, "../results.json", _record(dest))
+    (root / "verified.json").write_text("{not json")
+    with pytest.raises(ValueError, match="cannot read JSON"):  # an unreadable file is not overwritten
+        record_verified(root, dest, _record(dest))
+    assert (root / "verified.json").read_text() == "{not json"
+
+
+def test_load_verified_is_tolerant(tmp_path):
+    root = tmp_path / "lb"
+    dest = submit(put(tmp_path, make_doc()), root)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_verified(root) == {}  # no file: empty, no warning
+    for text in ("{not json", '["entries"]', '{"entries": 3}'):
+        (root / "verified.json").write_text(text)
+        with pytest.warns(LeaderboardWarning, match="verified marks ignored"):
+            assert load_verified(root) == {}
+        with pytest.warns(LeaderboardWarning):
+            assert table_rows(render_markdown(root))[0][8] == "-"  # the tables still render
+    good = _record(dest)
+    (root / "verified.json").write_text(json.dumps({"entries": {"state/TFP_ObjectSwap-v0/" + dest.name: good,
+                                                                "other.json": {"file_sha256": 5}}}))
+    with pytest.warns(LeaderboardWarning, match="verified mark of 'other.json' ignored: file_sha256: expected"):
+        assert list(load_verified(root)) == ["state/TFP_ObjectSwap-v0/" + dest.name]

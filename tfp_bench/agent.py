@@ -64,6 +64,9 @@ class Agent(ABC):
     #: privileged agents get ``bind_env`` with the simulator (never allowed on leaderboards
     #: as a policy; the oracle is the scripted-expert reference)
     privileged: bool = False
+    #: whether the agent loads weights from ``ctx.options["checkpoint"]`` (the CLI refuses
+    #: ``--checkpoint`` for one that does not, instead of ignoring it)
+    uses_checkpoint: bool = False
 
     def __init__(self, ctx: AgentContext) -> None:
         self.ctx = ctx
@@ -154,8 +157,18 @@ def resolve_agent(name: str) -> Callable[[AgentContext], Agent]:
 
 def make_agent(name: str, ctx: AgentContext) -> Agent:
     """Build an agent by name or ``module:Class``."""
-    cls = resolve_agent(name)
+    cls = check_agent_class(name, resolve_agent(name))
     agent = cls(ctx)
     if not isinstance(agent, Agent):
         raise ValueError(f"{name!r} built a {type(agent).__name__}, which is not a tfp_bench.agent.Agent")
     return agent
+
+
+def check_agent_class(name: str, cls: Any) -> type[Agent]:
+    """``cls`` if it is an :class:`Agent` subclass, else ValueError (checked before anything
+    is constructed, so a wrong ``--agent`` runs none of its code)."""
+    if not (isinstance(cls, type) and issubclass(cls, Agent)):
+        what = cls.__name__ if isinstance(cls, type) else type(cls).__name__
+        raise ValueError(f"{name!r} names {what}, which is not a subclass of tfp_bench.agent.Agent "
+                         "(see CONTRIBUTING.md, Writing and submitting an agent)")
+    return cls

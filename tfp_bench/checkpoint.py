@@ -1,8 +1,19 @@
 """Checkpoints of the learned agents: weights plus everything needed to rebuild and to
-check them (config, env, track, feature layout, vocabulary, dataset hash, training log)."""
+check them (config, env, track, feature layout, vocabulary, dataset hash, training log).
+
+A checkpoint is read with ``torch.load(weights_only=True)``, so loading one runs no code
+from the file. ``save_checkpoint`` records ``weights_sha256`` (:func:`weights_sha256` of
+the state_dict) and ``load_checkpoint`` recomputes it: weights changed after saving (a
+damaged download or disk, an edited file) are refused with a ValueError instead of being
+evaluated. It is a check against damage, not a signature: whoever edits the weights on
+purpose can record their new hash too. A checkpoint written before the hash was recorded
+loads without the check.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
@@ -15,9 +26,11 @@ REQUIRED = ("format", "version", "agent", "policy_config", "env_id", "track", "s
 DEFAULT_DIR = Path("checkpoints")
 
 
-def default_path(agent: str, env_id: str, track: str, budget: str = "quick", seed: int = 0) -> Path:
+def default_path(agent: str, env_id: str, track: str, budget: str = "quick", seed: int = 0,
+                 root: Path = DEFAULT_DIR) -> Path:
     """Where ``train`` puts, and ``eval``/``run`` look for, the weights of one training run:
-    ``checkpoints/<env>__<track>__<agent>__<budget>__seed<seed>.pt``. ``budget`` is a budget
+    ``<root>/<env>__<track>__<agent>__<budget>__seed<seed>.pt`` (``root``: ``checkpoints``
+    under the working directory by default). ``budget`` is a budget
     name, or ``<name>-<steps>steps`` when the optimiser steps were overridden
     (``budgets.budget_label``).
 
@@ -25,15 +38,16 @@ def default_path(agent: str, env_id: str, track: str, budget: str = "quick", see
         >>> default_path("tfp", "TFP/ObjectSwap-v0", "state", "large", 0).name
         'TFP_ObjectSwap-v0__state__tfp__large__seed0.pt'
     """
-    return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}__{budget}__seed{int(seed)}.pt"
+    return Path(root) / f"{env_id.replace('/', '_')}__{track}__{agent}__{budget}__seed{int(seed)}.pt"
 
 
-def legacy_path(agent: str, env_id: str, track: str) -> Path:
+def legacy_path(agent: str, env_id: str, track: str, root: Path = DEFAULT_DIR) -> Path:
     """Where tfp-bench 0.1 put a checkpoint (no budget, no seed in the name)."""
-    return DEFAULT_DIR / f"{env_id.replace('/', '_')}__{track}__{agent}.pt"
+    return Path(root) / f"{env_id.replace('/', '_')}__{track}__{agent}.pt"
 
 
-def find_checkpoint(agent: str, env_id: str, track: str, budget: str = "quick", seed: int = 0) -> Path:
+def find_checkpoint(agent: str, env_id: str, track: str, budget: str = "quick", seed: int = 0,
+                    root: Path = DEFAULT_DIR) -> Path:
     """The checkpoint path of a training run (``default_path``), converting a checkpoint
     left at its old, budget-less name (``legacy_path``) when that one was trained with
     exactly this budget's steps and this seed: it is renamed to the new name, which is
@@ -41,8 +55,8 @@ def find_checkpoint(agent: str, env_id: str, track: str, budget: str = "quick", 
     """
     from tfp_bench.budgets import get_budget
 
-    path = default_path(agent, env_id, track, budget, seed)
-    old = legacy_path(agent, env_id, track)
+    path = default_path(agent, env_id, track, budget, seed, root)
+    old = legacy_path(agent, env_id, track, root)
     if path.exists() or not old.exists():
         return path
     try:
@@ -55,11 +69,38 @@ def find_checkpoint(agent: str, env_id: str, track: str, budget: str = "quick", 
     return path
 
 
+def weights_sha256(state_dict: dict[str, Any]) -> str:
+    """sha256 of a state_dict's tensors, in sorted key order: for each tensor, its key,
+    dtype and shape (as JSON) and then its raw bytes. ValueError if an entry is not a tensor.
+
+    Example:
+        >>> a = weights_sha256({"w": torch.zeros(2), "b": torch.ones(1)})
+        >>> a == weights_sha256({"b": torch.ones(1), "w": torch.zeros(2)})  # key order is fixed
+        True
+        >>> a == weights_sha256({"w": torch.zeros(2, dtype=torch.float64), "b": torch.ones(1)})
+        False
+    """
+    h = hashlib.sha256()
+    for key in sorted(state_dict, key=str):
+        t = state_dict[key]
+        if not isinstance(key, str) or not isinstance(t, torch.Tensor):
+            raise ValueError(f"state_dict entry {key!r} is not a named tensor (got {type(t).__name__})")
+        t = t.detach().cpu().contiguous()
+        h.update(json.dumps([key, str(t.dtype), list(t.shape)]).encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` (the ``REQUIRED`` keys but format and version) atomically to
+    ``path``, with the format, version and ``weights_sha256`` of its state_dict."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save({"format": FORMAT, "version": VERSION, **payload}, tmp)
+    record = {"format": FORMAT, "version": VERSION, **payload}
+    if "state_dict" in payload:
+        record["weights_sha256"] = weights_sha256(payload["state_dict"])
+    torch.save(record, tmp)
     tmp.replace(path)
     return path
 
@@ -79,6 +120,15 @@ def load_checkpoint(path: str | Path, *, agent: str | None = None, env_id: str |
     missing = [k for k in REQUIRED if k not in ck]
     if missing:
         raise ValueError(f"corrupt checkpoint {path}: missing {', '.join(missing)}")
+    if not isinstance(ck["state_dict"], dict):
+        raise ValueError(f"corrupt checkpoint {path}: state_dict is a {type(ck['state_dict']).__name__}, not a dict")
+    try:
+        actual = weights_sha256(ck["state_dict"])
+    except ValueError as exc:
+        raise ValueError(f"corrupt checkpoint {path}: {exc}") from exc
+    if "weights_sha256" in ck and ck["weights_sha256"] != actual:  # absent: written before it was recorded
+        raise ValueError(f"corrupt checkpoint {path}: weights do not match their recorded sha256: "
+                         f"the file was modified or damaged")
     if ck["version"] != VERSION:
         raise ValueError(f"checkpoint {path} has version {ck['version']}, this tfp-bench reads {VERSION}")
     if agent is not None and ck["agent"] != agent:

@@ -7,7 +7,6 @@ the checkpoint's hash."""
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -16,12 +15,21 @@ from tfp_bench.stats import difference_interval, mcnemar_exact, wilson_interval
 
 
 def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
+    """The results documents at ``paths``, each read size-capped and validated (any episode
+    count), or ValueError naming the file and its problems."""
+    from tfp_bench.leaderboard import SubmissionError, read_results
+    from tfp_bench.validation import validate_results
+
     docs = []
     for p in paths:
         try:
-            docs.append(json.loads(Path(p).read_text()))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{p}: not a readable results file ({exc})") from exc
+            doc = read_results(p)
+        except SubmissionError as exc:
+            raise ValueError(f"{p}: not a readable results file ({'; '.join(exc.problems)})") from exc
+        problems = validate_results(doc, min_episodes=1)
+        if problems:
+            raise ValueError(f"{p}: not a valid results file: " + "; ".join(problems[:5]))
+        docs.append(doc)
     return docs
 
 

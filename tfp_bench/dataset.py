@@ -12,6 +12,12 @@ Row fields (batch [N] = all queries of all episodes, in episode then query order
   (analysis only, never a model input).
 ``meta.json`` beside it holds the env, track, executor settings, seeds, instructions and
 the dataset's sha256 (over every field's bytes in key order).
+
+Loading runs no code from the files, so a dataset from elsewhere is safe to load: every
+row field is a tensor and everything else is JSON in ``meta.json``. ``load_dataset``
+reads the tensors without pickle and refuses, with a ValueError, a folder that would need
+it (a pickled entry, ``*.pickle``, which can run arbitrary code when loaded) or that holds
+a field that is not a tensor.
 """
 
 from __future__ import annotations
@@ -30,6 +36,10 @@ from tfp_bench.executor import ExecutorConfig
 from tfp_bench.harness import Session
 from tfp_bench.io import write_json_atomic
 from tfp_bench.protocol import train_seeds
+
+_PICKLE_REFUSAL = ("refusing to load dataset {path}: it holds pickled data ({what}), and unpickling can "
+                   "run arbitrary code; tfp-bench datasets hold tensors only and load without pickle "
+                   "(re-create it with `tfp-bench collect`)")
 
 ROW_KEYS_FIXED = ("dt", "is_init", "chunk", "executed", "episode", "query", "instruction_id", "stage", "success")
 
@@ -94,11 +104,27 @@ def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
 
 
 def load_dataset(path: str | Path) -> tuple[TensorDict, dict[str, Any]]:
-    """(rows, meta) of a collected dataset; ValueError naming the path when it is not one."""
+    """(rows, meta) of a collected dataset; ValueError naming the path when it is not one,
+    or when loading it would need pickle (see the module docstring)."""
     path = Path(path)
     meta_path = path / "meta.json"
     if not meta_path.exists():
         raise ValueError(f"{path} is not a tfp-bench dataset (no meta.json); create one with `tfp-bench collect`")
     meta = json.loads(meta_path.read_text())
-    data = TensorDict.load_memmap(str(path / "data"))
+    data_dir = path / "data"
+    if not data_dir.is_dir():
+        raise ValueError(f"{path} is not a tfp-bench dataset (no data/ folder); create one with `tfp-bench collect`")
+    pickled = sorted(p.relative_to(path).as_posix() for p in data_dir.rglob("*.pickle"))
+    if pickled:
+        raise ValueError(_PICKLE_REFUSAL.format(path=path, what=", ".join(pickled)))
+    try:
+        data = TensorDict.load_memmap(str(data_dir), allow_pickle=False)
+    except RuntimeError as exc:  # pickled content the scan above did not see
+        if "pickle" not in str(exc).lower():
+            raise
+        raise ValueError(_PICKLE_REFUSAL.format(path=path, what="a pickled entry")) from exc
+    odd = sorted(k for k in data.keys() if not isinstance(data.get(k), torch.Tensor))
+    if odd:
+        raise ValueError(f"dataset {path} has field(s) {odd} that are not tensors; a tfp-bench dataset "
+                         f"holds tensors only (anything else is JSON in meta.json)")
     return data, meta

@@ -8,23 +8,45 @@ Run folder layout::
                                  checkpoint sha256, executor): a resumed run must match it
     <out>/episodes/<seed>.json   one record per finished episode
     <out>/results.json           the assembled results (written last)
+    <out>/.lock                  held while an evaluation runs in the folder
+
+A stopped run (Ctrl-C, SIGTERM, a kill) keeps every episode that finished, and its workers
+exit with it (``tfp_bench.workers``). An episode whose agent raises does not stop the
+others: they are all written, then :class:`EpisodeError` names the failed seeds, and the
+same evaluation run again runs only those. An episode file that cannot be used is set
+aside as ``<name>.bad`` with a warning and its episode is run again.
 """
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
+import os
+import traceback
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tfp_bench.envs import check_obs_mode
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.io import write_json_atomic
 from tfp_bench.protocol import test_seeds
-from tfp_bench.results import EPISODE_FIELDS, build_results, code_version, config_hash, file_sha256
+from tfp_bench.results import build_results, code_version
+from tfp_bench.run_folder import (  # noqa: F401  (load_records and the others are used from here too)
+    EpisodeFileWarning,
+    check_run_folder,
+    load_records,
+    locked,
+    read_record,
+    remove_partial_writes,
+    run_identity,
+)
+from tfp_bench.workers import die_with_parent, sigterm_raises, stop_pool
+
+if TYPE_CHECKING:
+    from tfp_bench.harness import Session
 
 
 @dataclass(frozen=True)
@@ -55,87 +77,157 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.workers must be >= 1, got {self.workers}")
 
 
-_SESSION = None  # per worker process
+@dataclass(frozen=True)
+class EpisodeFailure:
+    """An episode that raised: its seed, the exception as ``Type: message``, where it was
+    raised (``file:line in function``, empty when unknown) and the formatted traceback."""
+
+    seed: int
+    error: str
+    where: str = ""
+    traceback: str = ""
+
+    @classmethod
+    def of(cls, seed: int, exc: BaseException, where: bool = True) -> EpisodeFailure:
+        frames = traceback.extract_tb(exc.__traceback__) if where else []
+        at = f"{frames[-1].filename}:{frames[-1].lineno} in {frames[-1].name}" if frames else ""
+        return cls(int(seed), f"{type(exc).__name__}: {exc}", at, "".join(traceback.format_exception(exc)))
+
+    def __str__(self) -> str:
+        return f"{self.seed} ({self.error}{', at ' + self.where if self.where else ''})"
 
 
-def _init_worker(cfg: EvalConfig) -> None:
-    global _SESSION
+class EpisodeError(ValueError):
+    """Episodes of an evaluation raised. Every other episode was written, and running the
+    same evaluation again runs only the failed seeds. ``failures``: one
+    :class:`EpisodeFailure` per failed seed, in seed order."""
+
+    def __init__(self, message: str, failures: tuple[EpisodeFailure, ...] = ()) -> None:
+        super().__init__(message)
+        self.failures = tuple(failures)
+
+    def __reduce__(self):
+        return type(self), (str(self), self.failures)
+
+    @classmethod
+    def of(cls, cfg: EvalConfig, failures: list[EpisodeFailure], written: int, total: int, out: Path) -> EpisodeError:
+        failures = sorted(failures, key=lambda f: f.seed)
+        shown = "; ".join(str(f) for f in failures[:3]) + (f"; and {len(failures) - 3} more" if len(failures) > 3 else "")
+        which = "seed " if len(failures) == 1 else f"{len(failures)} seeds: "
+        return cls(f"agent {cfg.agent!r} on {cfg.env_id} failed on {which}{shown}. {written} of the {total} episodes "
+                   f"are written in {out}; fix the cause and run the same evaluation again: only the missing "
+                   "seed(s) will run", tuple(failures))
+
+
+class _Runner:
+    """Runs episodes of ``cfg`` on one session. After an episode raises, the next one
+    starts on a newly built session, so nothing of the failed episode reaches it: every
+    record stays what a run without the failure gives."""
+
+    def __init__(self, cfg: EvalConfig, session: Session | None = None) -> None:
+        self.cfg, self._session = cfg, session
+
+    def session(self) -> Session:
+        if self._session is None:
+            from tfp_bench.harness import Session
+
+            c = self.cfg
+            self._session = Session.build(c.env_id, c.track, c.agent, c.executor, c.agent_options)
+        return self._session
+
+    def run(self, seed: int) -> tuple[dict[str, Any] | None, EpisodeFailure | None]:
+        """(record, None), or (None, failure) when the episode raised."""
+        try:
+            return self.session().run_episode(seed)[0], None
+        except Exception as exc:  # noqa: BLE001  (any error of the agent or env: reported with its seed)
+            failure = EpisodeFailure.of(seed, exc)
+        if self._session is not None:
+            with suppress(Exception):  # a session a failed episode left behind may not close cleanly
+                self._session.close()
+            self._session = None
+        return None, failure
+
+    def close(self) -> None:
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+
+_RUNNER: _Runner | None = None  # per worker process
+
+
+def _init_worker(cfg: EvalConfig, parent_pid: int | None = None) -> None:
+    """Set up a worker process: one torch thread, the session built now (a worker that
+    cannot build one fails at its start), and, given the evaluating process's pid, an
+    exit as soon as that process is gone."""
+    global _RUNNER
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
     import torch
 
-    from tfp_bench.harness import Session
-
     torch.set_num_threads(1)  # one core per worker: no oversubscription
-
-    _SESSION = Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options)
-
-
-def _run_seed(seed: int) -> dict[str, Any]:
-    record, _ = _SESSION.run_episode(seed)
-    return record
+    _RUNNER = _Runner(cfg)
+    _RUNNER.session()
 
 
-def load_records(out: Path) -> dict[int, dict[str, Any]]:
-    """Finished episode records of a run folder, by seed (corrupt files are ignored and
-    their episodes re-run)."""
-    records = {}
-    for p in sorted((out / "episodes").glob("*.json")):
-        try:
-            rec = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
-        if all(k in rec for k in EPISODE_FIELDS):
-            records[int(rec["seed"])] = rec
-    return records
+def _run_seed(seed: int) -> tuple[dict[str, Any] | None, EpisodeFailure | None]:
+    return _RUNNER.run(seed)
 
 
-def run_identity(cfg: EvalConfig, agent: Any) -> dict[str, Any]:
-    """What makes two runs' episodes interchangeable: env, track, agent name, agent config
-    hash, checkpoint sha256 and executor settings (not the episode count)."""
-    return json.loads(json.dumps({  # as it reads back from run.json
-        "env_id": cfg.env_id, "track": cfg.track, "agent": cfg.agent, "agent_config_hash": config_hash(agent.config()),
-        "checkpoint_sha256": file_sha256(agent.checkpoint_path()), "executor": cfg.executor.to_dict()}))
-
-
-def check_run_folder(out: Path, identity: dict[str, Any], n_records: int) -> None:
-    """Refuse to resume a run folder whose episodes came from a different run; write the
-    identity of a new one."""
-    path = out / "run.json"
-    if path.exists():
-        try:
-            stored = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"run folder {out}: cannot read {path.name} ({exc}); delete the folder or pick "
-                             "another --out") from exc
-        diff = sorted(k for k in set(stored) | set(identity) if stored.get(k) != identity.get(k))
-        if diff:
-            parts = [f"{k}: folder has {stored.get(k)!r}, this run has {identity.get(k)!r}"
-                     for k in diff if k != "executor"] + (["executor settings differ"] if "executor" in diff else [])
-            detail = "; ".join(parts)
-            raise ValueError(f"run folder {out} holds {n_records} episode(s) of a different run ({detail}); "
-                             "evaluate into another --out, or delete the folder to start over")
-        return
-    if n_records:
-        raise ValueError(f"run folder {out} holds {n_records} episode(s) but no {path.name}, so they cannot be "
-                         "checked against this run; evaluate into another --out, or delete the folder")
-    write_json_atomic(path, identity)
+def _run_in_workers(cfg: EvalConfig, todo: list[int], finish: Callable[[dict[str, Any]], None],
+                    fail: Callable[[EpisodeFailure], None]) -> None:
+    """Run the seeds ``todo`` across spawn worker processes, handing each outcome to
+    ``finish`` (a record) or ``fail`` as it comes. On any exception here, Ctrl-C and
+    SIGTERM included, the workers are stopped at once."""
+    pool = ProcessPoolExecutor(max_workers=min(cfg.workers, len(todo)), mp_context=mp.get_context("spawn"),
+                               initializer=_init_worker, initargs=(cfg, os.getpid()))
+    futures: dict[Future, int] = {}
+    try:
+        futures = {pool.submit(_run_seed, s): s for s in todo}
+        for fut in as_completed(futures):
+            try:
+                record, failure = fut.result()
+            except Exception as exc:  # noqa: BLE001  (BrokenProcessPool: a worker was killed or crashed)
+                record, failure = None, EpisodeFailure.of(futures[fut], exc, where=False)
+            if failure is None:
+                finish(record)
+            else:
+                fail(failure)
+    except BaseException:
+        stop_pool(pool)
+        raise
+    pool.shutdown()
 
 
 def evaluate(cfg: EvalConfig, out: str | Path,
              on_episode: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Run (or resume) an evaluation into folder ``out``; return the results document."""
+    """Run (or resume) an evaluation into folder ``out``; return the results document.
+
+    Raises :class:`EpisodeError` (a ValueError) after the other episodes when some raised,
+    and :class:`~tfp_bench.workers.Terminated` (a KeyboardInterrupt) on SIGTERM; either
+    way every finished episode is written and no worker is left running."""
     from tfp_bench.harness import Session  # builds the agent early: bad names fail fast
 
     out = Path(out)
     code = code_version()  # the code the episodes run with, read before they run
+    with sigterm_raises():
+        runner = _Runner(cfg, Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options))
+        try:
+            with locked(out):
+                return _evaluate_locked(cfg, out, runner, code, on_episode)
+        finally:
+            runner.close()
+
+
+def _evaluate_locked(cfg: EvalConfig, out: Path, runner: _Runner, code: dict[str, Any],
+                     on_episode: Callable[[dict[str, Any]], None] | None) -> dict[str, Any]:
+    """:func:`evaluate`'s work, in a run folder no other evaluation uses."""
+    remove_partial_writes(out)
     seeds = test_seeds(cfg.episodes)
     done = load_records(out)
+    check_run_folder(out, run_identity(cfg, runner.session().agent), len(done))
     todo = [s for s in seeds if s not in done]
-    probe = Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options)
-    try:
-        check_run_folder(out, run_identity(cfg, probe.agent), len(done))
-    except ValueError:
-        probe.close()
-        raise
+    failures: list[EpisodeFailure] = []
 
     def finish(rec: dict[str, Any]) -> None:
         write_json_atomic(out / "episodes" / f"{rec['seed']}.json", rec)
@@ -145,21 +237,22 @@ def evaluate(cfg: EvalConfig, out: str | Path,
 
     if cfg.workers == 1 or len(todo) <= 1:
         for s in todo:
-            finish(probe.run_episode(s)[0])
+            rec, failure = runner.run(s)
+            if failure is None:
+                finish(rec)
+            else:
+                failures.append(failure)
     else:
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(cfg,)) as pool:
-            futures = [pool.submit(_run_seed, s) for s in todo]
-            for fut in as_completed(futures):
-                finish(fut.result())
-    agent = probe.agent
+        _run_in_workers(cfg, todo, finish, failures.append)
+    if failures:
+        raise EpisodeError.of(cfg, failures, sum(s in done for s in seeds), len(seeds), out)
+    session = runner.session()
+    agent = session.agent
     results = build_results(
-        env_id=cfg.env_id, max_episode_steps=int(probe.chunked.env.spec.max_episode_steps),
+        env_id=cfg.env_id, max_episode_steps=int(session.chunked.env.spec.max_episode_steps),
         track=cfg.track, agent_name=cfg.agent, agent_config=agent.config(),
         checkpoint=agent.checkpoint_path(), privileged=agent.privileged,
-        executor_params=cfg.executor.to_dict(), control_dt=probe.chunked.control_dt,
+        executor_params=cfg.executor.to_dict(), control_dt=session.chunked.control_dt,
         seeds=seeds, episodes=[done[s] for s in seeds], code=code)
-    probe.close()
     write_json_atomic(out / "results.json", results)
     return results

@@ -1,33 +1,66 @@
-"""Atomic file writes: a reader (or a run killed mid-write) never sees half a file."""
+"""Atomic file writes: a reader (or a run killed mid-write) never sees half a file.
+
+A write goes to a hidden temporary file beside its target (``.<name>.<random>.tmp``) and
+is renamed over the target once it is on disk; a write killed before the rename leaves
+only that temporary file, which :func:`remove_stray_temps` clears away.
+"""
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any
 
+TEMP_SUFFIX = ".tmp"
+
+
+def _create_temp(path: Path) -> tuple[Path, int]:
+    """A new temporary file beside ``path`` and its descriptor. Created with mode 0o666,
+    so the umask applies, as it does to a file made by ``open(path, "w")``."""
+    for _ in range(100):
+        tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}{TEMP_SUFFIX}")
+        try:
+            return tmp, os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"cannot create a temporary file beside {path}: 100 random names were all taken")
+
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` whole or not at all; the folder is created if
+    missing. The file gets the permissions ``open(path, "w")`` gives a new file (0o666
+    less the umask), also when it replaces an existing one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp, fd = _create_temp(path)
     try:
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
 
 def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
     return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def remove_stray_temps(folder: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files that writes killed before their rename left in
+    ``folder`` (not its subfolders); return their paths. Only call this while no write
+    into ``folder`` can be under way."""
+    removed = []
+    for p in sorted(Path(folder).glob(f".*{TEMP_SUFFIX}")):
+        if p.is_file() and not p.is_symlink():
+            p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
 
 
 def canonical_json(data: Any) -> str:

@@ -2,21 +2,51 @@
 to ``leaderboards/LEADERBOARD.md`` and a static ``leaderboards/index.html`` (bar chart of
 success with Wilson 95% error bars). Numbers from the paper are shown as separate
 "reported" rows from ``leaderboards/reported.json``, marked as not run here.
+
+A submission is validated (``tfp_bench.validation``), refused over an existing entry unless
+``replace`` (and always when the existing entry is another agent's whose name has the same
+file name), and refused when evaluated from a dirty working tree unless ``allow_dirty``;
+dirty entries are flagged in the tables. An entry file that cannot be read or does not
+validate is skipped, with a warning naming it, so one bad file never stops the rendering.
+Whether a row is privileged comes from the agent (``privileged_of``), not the file.
+
+Re-run checks (``tfp-bench verify``) are recorded in ``verified.json`` beside the entries::
+
+    {"entries": {"<track>/<env>/<file>.json": {"file_sha256": ..., "verified": "<ISO date>",
+                 "commit": "<git commit or null>", "seeds": [...], "episodes": k}}}
+
+and shown as "verified <date> @ <commit8>" for as long as the entry file's bytes keep that sha256.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
+import hashlib
 import html
 import json
+import os
 import re
+import stat
+import unicodedata
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from tfp_bench.envs import TRACKS
 from tfp_bench.io import write_json_atomic, write_text_atomic
-from tfp_bench.validation import PROTOCOL_EPISODES, validate_results
+from tfp_bench.validation import (MAX_FILE_BYTES, PROTOCOL_EPISODES, is_count, is_iso_time, matches, or_null,
+                                  privileged_of, show, validate_results)
 
-DEFAULT_DIR = Path(__file__).resolve().parent.parent / "leaderboards"
+__all__ = ["DEFAULT_DIR", "VERIFIED_FILE", "Entry", "LeaderboardWarning", "SubmissionError", "entry_path",
+           "entry_paths", "load_entries", "load_entry_files", "load_verified", "md_cell", "privileged_of",
+           "read_results", "record_verified", "render", "render_html", "render_markdown", "submit",
+           "training_label", "verified_mark"]
+
+DEFAULT_DIR = Path("leaderboards")  # under the working directory, as every output (see tfp_bench/outputs.py)
+#: the file of re-run checks, in the leaderboard folder
+VERIFIED_FILE = "verified.json"
+_HEX64 = re.compile(r"[0-9a-f]{64}")
 
 
 class SubmissionError(ValueError):
@@ -27,26 +57,126 @@ class SubmissionError(ValueError):
         super().__init__(f"{path} rejected:\n" + "\n".join(f"  - {q}" for q in problems))
 
 
+class LeaderboardWarning(UserWarning):
+    """A leaderboard file was skipped (unreadable or invalid); the rest still render."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One leaderboard entry: its file, parsed document and the sha256 of its bytes."""
+
+    path: Path
+    doc: dict[str, Any]
+    file_sha256: str
+
+
+# ------------------------------------------------------------------ files
 def _slug(text: str) -> str:
+    """``text`` with every run of characters outside letters, digits and ``_ . -`` as one ``_``."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
 
 
 def entry_path(doc: dict[str, Any], root: Path) -> Path:
+    """Where ``submit`` files a (valid) results document under ``root``."""
     agent = doc["agent"]
     name = f"{_slug(agent['name'])}__{doc['executor']['schedule']}__{agent['config_hash'][:8]}.json"
     return root / doc["track"] / _slug(doc["env"]["id"]) / name
 
 
-def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int = PROTOCOL_EPISODES) -> Path:
-    """Validate a results file and add it to the leaderboard; returns where it went."""
+def _read_bytes(path: str | Path) -> bytes:
+    """The bytes of a regular file of at most MAX_FILE_BYTES; SubmissionError otherwise.
+    The size is checked before, and the read is bounded while, reading."""
     try:
-        doc = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SubmissionError(str(path), [f"(file): cannot read JSON: {exc}"]) from exc
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            raise SubmissionError(str(path), ["(file): expected a regular file"])
+        if st.st_size > MAX_FILE_BYTES:
+            raise SubmissionError(str(path), [f"(file): expected at most {MAX_FILE_BYTES:,} bytes, "
+                                              f"got {st.st_size:,}"])
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise SubmissionError(str(path), [f"(file): cannot read: {exc}"]) from exc
+    if len(data) > MAX_FILE_BYTES:
+        raise SubmissionError(str(path), [f"(file): expected at most {MAX_FILE_BYTES:,} bytes, got more"])
+    return data
+
+
+def _parse(path: str | Path, data: bytes) -> Any:
+    """The JSON value of a file's bytes; SubmissionError when they are not JSON."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SubmissionError(str(path), [f"(file): expected UTF-8 text, got {str(exc)[:200]}"]) from exc
+    try:
+        return json.loads(text)
+    except RecursionError as exc:
+        raise SubmissionError(str(path), ["(file): cannot read JSON: nested too deeply"]) from exc
+    except ValueError as exc:  # JSONDecodeError, an integer of too many digits
+        raise SubmissionError(str(path), [f"(file): cannot read JSON: {str(exc)[:200]}"]) from exc
+
+
+def read_results(path: str | Path) -> Any:
+    """The parsed JSON of a results file (size-capped); SubmissionError when it cannot be read."""
+    return _parse(path, _read_bytes(path))
+
+
+def _existing_agent(dest: Path) -> dict[str, Any]:
+    """The ``agent`` object of the entry file at ``dest`` ({} when it has none readable)."""
+    try:
+        doc = read_results(dest)
+    except SubmissionError:
+        return {}
+    agent = doc.get("agent") if isinstance(doc, dict) else None
+    return agent if isinstance(agent, dict) else {}
+
+
+def _placement_problems(doc: dict[str, Any], dest: Path, replace: bool) -> list[str]:
+    """Why the document may not go to ``dest``: an entry there of another agent, or of
+    another config whose hash starts with the same 8 digits (both always refused), or an
+    entry of the same agent and config without ``replace``."""
+    if not dest.exists():
+        return []
+    agent, theirs = doc["agent"], _existing_agent(dest)
+    name, their_name = agent["name"], theirs.get("name")
+    if isinstance(their_name, str) and their_name != name:
+        return [f"agent.name: {name!r} files as {dest.name}, which holds the entry of another agent, "
+                f"{their_name!r}; expected a name that differs from it in more than characters outside "
+                "letters, digits and _ . -"]
+    their_hash = theirs.get("config_hash")
+    if isinstance(their_hash, str) and their_hash != agent["config_hash"]:
+        return [f"agent.config_hash: {agent['config_hash']} files as {dest.name}, which holds the entry of "
+                f"another config, {their_hash}; expected a config whose hash differs in its first 8 digits"]
+    if not replace:
+        return [f"(entry): {dest} already exists; pass --replace to overwrite it"]
+    return []
+
+
+def _dirty_problems(doc: dict[str, Any], allow_dirty: bool) -> list[str]:
+    """A problem for a run evaluated from a tree with uncommitted changes, unless allowed."""
+    if doc["code"]["git_dirty"] is True and not allow_dirty:
+        return ["code.git_dirty: the results were evaluated from a working tree with uncommitted changes; "
+                "expected a clean tree (commit, then evaluate again), or pass --allow-dirty to submit it "
+                "flagged as dirty"]
+    return []
+
+
+def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int = PROTOCOL_EPISODES,
+           replace: bool = False, allow_dirty: bool = False) -> Path:
+    """Validate a results file and add it to the leaderboard; returns where it went.
+
+    Refused (SubmissionError listing every problem): a file over MAX_FILE_BYTES or not
+    JSON, a document that does not validate, one evaluated from a dirty tree (unless
+    ``allow_dirty``), one whose entry file exists (unless ``replace``) and one whose entry
+    file holds another agent's entry (always)."""
+    doc = read_results(path)
     problems = validate_results(doc, min_episodes=min_episodes)
     if problems:
         raise SubmissionError(str(path), problems)
     dest = entry_path(doc, root)
+    problems = _dirty_problems(doc, allow_dirty) + _placement_problems(doc, dest, replace)
+    if problems:
+        raise SubmissionError(str(path), problems)
     write_json_atomic(dest, doc)
     return dest
 
@@ -56,52 +186,250 @@ def entry_paths(root: Path = DEFAULT_DIR) -> list[Path]:
     return sorted(q for track in TRACKS for q in (root / track).glob("*/*.json"))
 
 
+def _skip(path: Path, problems: list[str]) -> None:
+    more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+    warnings.warn(f"leaderboard entry {path} skipped: {problems[0]}{more}", LeaderboardWarning, stacklevel=3)
+
+
+def load_entry_files(root: Path = DEFAULT_DIR) -> list[Entry]:
+    """The readable, valid entries in ``entry_paths`` order; every other file is skipped
+    with a ``LeaderboardWarning`` naming it."""
+    out = []
+    for path in entry_paths(root):
+        try:
+            data = _read_bytes(path)
+            doc = _parse(path, data)
+        except SubmissionError as exc:
+            _skip(path, exc.problems)
+            continue
+        problems = validate_results(doc)
+        if problems:
+            _skip(path, problems)
+            continue
+        out.append(Entry(path, doc, hashlib.sha256(data).hexdigest()))
+    return out
+
+
 def load_entries(root: Path = DEFAULT_DIR) -> list[dict[str, Any]]:
-    """The parsed entries, in ``entry_paths`` order."""
-    return [json.loads(p.read_text()) for p in entry_paths(root)]
+    """The parsed entries, in ``entry_paths`` order (unreadable or invalid ones skipped, with a warning)."""
+    return [e.doc for e in load_entry_files(root)]
 
 
+# ------------------------------------------------------------------ verified marks
+_VERIFIED_CHECKS = {
+    "file_sha256": (matches(_HEX64), "64 hex digits"),
+    "verified": (is_iso_time, "an ISO 8601 date (e.g. 2026-12-14)"),
+    "commit": (or_null(lambda v: isinstance(v, str) and 0 < len(v) <= 64), "a git commit string or null"),
+    "seeds": (lambda v: isinstance(v, list) and all(map(is_count, v)), "an array of seeds"),
+    "episodes": (is_count, "a non-negative integer"),
+}
+
+
+def _record_problems(record: Any) -> list[str]:
+    """Problems of one verified record."""
+    if not isinstance(record, dict):
+        return [f"expected an object, got {show(record)}"]
+    out = []
+    for key, (check, expected) in _VERIFIED_CHECKS.items():
+        if key not in record:
+            out.append(f"{key}: missing")
+        elif not check(record[key]):
+            out.append(f"{key}: expected {expected}, got {show(record[key])}")
+    return out
+
+
+def _read_verified(root: Path) -> dict[str, Any]:
+    """The ``entries`` object of ``verified.json`` ({} when there is none); ValueError when
+    the file exists but is unreadable or has another shape."""
+    path = Path(root) / VERIFIED_FILE
+    if not path.exists():
+        return {}
+    try:
+        doc = read_results(path)
+    except SubmissionError as exc:
+        raise ValueError(f"{path}: {exc.problems[0]}") from exc
+    entries = doc.get("entries") if isinstance(doc, dict) else None
+    if not isinstance(entries, dict):
+        raise ValueError(f"{path}: expected an object with an 'entries' object, got {show(doc)}")
+    return entries
+
+
+def load_verified(root: Path = DEFAULT_DIR) -> dict[str, dict[str, Any]]:
+    """Entry path (relative to ``root``, posix) -> its verified record. Tolerant: a missing
+    file is empty; an unreadable one is empty with a warning; a malformed record is skipped
+    with a warning."""
+    try:
+        entries = _read_verified(root)
+    except ValueError as exc:
+        warnings.warn(f"verified marks ignored: {exc}", LeaderboardWarning, stacklevel=2)
+        return {}
+    out = {}
+    for key, record in entries.items():
+        problems = _record_problems(record)
+        if problems:
+            warnings.warn(f"verified mark of {key!r} ignored: {problems[0]}", LeaderboardWarning, stacklevel=2)
+            continue
+        out[key] = record
+    return out
+
+
+def _entry_key(root: Path, entry: str | Path) -> str:
+    """The posix path of an entry file relative to ``root``; ``entry`` is absolute, relative
+    to the working directory, or relative to ``root``. ValueError unless it is an entry file."""
+    root_abs = Path(root).resolve()
+    candidates = [Path(entry)] if Path(entry).is_absolute() else [Path(entry), Path(root) / entry]
+    for cand in candidates:
+        try:
+            rel = cand.resolve().relative_to(root_abs)
+        except ValueError:
+            continue
+        if cand.resolve() in {p.resolve() for p in entry_paths(root)}:
+            return rel.as_posix()
+    raise ValueError(f"expected an entry file under {root}/<track>/<env>/, got {str(entry)!r}")
+
+
+def record_verified(root: Path, entry_path: str | Path, record: dict[str, Any]) -> Path:
+    """Record a successful re-run check of an entry in ``<root>/verified.json`` (written
+    atomically); returns that path. ValueError when the record is malformed, its
+    ``file_sha256`` is not the entry file's current one, or the existing file is unreadable
+    (it is not overwritten then)."""
+    problems = _record_problems(record)
+    if problems:
+        raise ValueError("verified record: " + "; ".join(problems))
+    key = _entry_key(Path(root), entry_path)
+    current = hashlib.sha256(_read_bytes(Path(root) / key)).hexdigest()
+    if record["file_sha256"] != current:
+        raise ValueError(f"verified record: file_sha256 {record['file_sha256']} is not the sha256 of {key} "
+                         f"now ({current}); expected the hash of the file that was verified")
+    entries = dict(_read_verified(Path(root)))
+    entries[key] = dict(record)
+    return write_json_atomic(Path(root) / VERIFIED_FILE, {"entries": entries})
+
+
+def _iso_date(text: str) -> str:
+    """The date part (YYYY-MM-DD) of a validated ISO date or date-time string."""
+    try:
+        return _dt.datetime.fromisoformat(text).date().isoformat()
+    except (TypeError, ValueError):
+        return "?"
+
+
+def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> str | None:
+    """"verified <date> @ <commit8>" when ``verified`` holds a record of this entry's
+    current bytes; None otherwise."""
+    try:
+        key = entry.path.resolve().relative_to(Path(root).resolve()).as_posix()
+    except ValueError:
+        return None
+    record = verified.get(key)
+    if record is None or record.get("file_sha256") != entry.file_sha256:
+        return None
+    commit = record.get("commit")
+    return f"verified {_iso_date(record['verified'])} @ {commit[:8] if isinstance(commit, str) else '?'}"
+
+
+# ------------------------------------------------------------------ rows
 def training_label(agent_config: dict[str, Any]) -> str:
     """How a learned agent was trained, from its results config: optimiser steps, mode and
     the first 8 hex digits of its dataset's sha256 (``-`` for agents with no training)."""
-    train = agent_config.get("train")
-    if not isinstance(train, dict) or "steps" not in train:
+    train = agent_config.get("train") if isinstance(agent_config, dict) else None
+    if not isinstance(train, dict) or not is_count(train.get("steps")):
         return "-"
-    steps = int(train["steps"])
+    steps = train["steps"]
     label = f"{steps // 1000}k steps" if steps % 1000 == 0 else f"{steps} steps"
-    if train.get("mode", "eatb") != "eatb":
-        label += f" ({train['mode']})"
+    mode = train.get("mode", "eatb")
+    if mode != "eatb":
+        label += f" ({mode})"
     sha = agent_config.get("dataset_sha256")
     return label + (f", data {sha[:8]}" if isinstance(sha, str) else "")
+
+
+def _entry_row(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> dict[str, Any]:
+    """The table row of a valid entry."""
+    doc, s, code = entry.doc, entry.doc["summary"], entry.doc["code"]
+    return {
+        "agent": doc["agent"]["name"], "privileged": privileged_of(doc),
+        "rate": 100 * s["success_rate"], "low": 100 * s["wilson95"][0], "high": 100 * s["wilson95"][1],
+        "episodes": s["episodes"], "executor": doc["executor"]["schedule"],
+        "training": training_label(doc["agent"]["config"]), "date": _iso_date(doc["created"]),
+        "commit": (code["git_commit"] or "?")[:8], "dirty": code["git_dirty"] is True,
+        "verified": verified_mark(entry, verified, root), "reported": False}
+
+
+_REPORTED_KEYS = {"track": str, "env_id": str, "agent": str, "source": str, "rate": (int, float)}
+
+
+def _reported_rows(root: Path) -> list[dict[str, Any]]:
+    """The paper's numbers from ``reported.json`` (absent: none; unreadable: none, with a warning)."""
+    path = root / "reported.json"
+    if not path.exists():
+        return []
+    try:
+        rows = read_results(path).get("rows")
+    except (SubmissionError, AttributeError) as exc:
+        warnings.warn(f"{path} skipped: {exc}", LeaderboardWarning, stacklevel=2)
+        return []
+    out = []
+    for r in rows if isinstance(rows, list) else []:
+        if not (isinstance(r, dict) and all(isinstance(r.get(k), t) for k, t in _REPORTED_KEYS.items())):
+            warnings.warn(f"{path}: row skipped, expected the keys {', '.join(_REPORTED_KEYS)}, got {show(r)}",
+                          LeaderboardWarning, stacklevel=2)
+            continue
+        out.append({"track": r["track"], "env_id": r["env_id"], "agent": r["agent"], "rate": r["rate"],
+                    "low": r.get("low"), "high": r.get("high"), "episodes": r.get("episodes"), "executor": "-",
+                    "training": "-", "date": "-", "commit": "-", "dirty": False, "privileged": False,
+                    "verified": None, "reported": True, "source": r["source"]})
+    return out
 
 
 def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
     """track -> env id -> rows (measured first, best first; then reported)."""
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    for doc in load_entries(root):
-        s = doc["summary"]
-        out.setdefault(doc["track"], {}).setdefault(doc["env"]["id"], []).append({
-            "agent": doc["agent"]["name"] + (" (privileged reference)" if doc["agent"].get("privileged") else ""),
-            "rate": 100 * s["success_rate"], "low": 100 * s["wilson95"][0], "high": 100 * s["wilson95"][1],
-            "episodes": s["episodes"], "executor": doc["executor"]["schedule"],
-            "training": training_label(doc["agent"].get("config") or {}),
-            "date": doc["created"][:10], "commit": (doc["code"].get("git_commit") or "?")[:8]
-            + ("+dirty" if doc["code"].get("git_dirty") else ""), "reported": False})
-    reported = root / "reported.json"
-    if reported.exists():
-        for r in json.loads(reported.read_text())["rows"]:
-            out.setdefault(r["track"], {}).setdefault(r["env_id"], []).append({
-                "agent": r["agent"], "rate": r["rate"], "low": r.get("low"), "high": r.get("high"),
-                "episodes": r.get("episodes"), "executor": "-", "training": "-", "date": "-", "commit": "-",
-                "reported": True, "source": r["source"]})
+    verified = load_verified(root)
+    for entry in load_entry_files(root):
+        out.setdefault(entry.doc["track"], {}).setdefault(entry.doc["env"]["id"], []).append(
+            _entry_row(entry, verified, root))
+    for r in _reported_rows(root):
+        out.setdefault(r.pop("track"), {}).setdefault(r.pop("env_id"), []).append(r)
     for envs in out.values():
         for rows in envs.values():
             rows.sort(key=lambda r: (r["reported"], -r["rate"]))
     return out
 
 
-def _fmt(v: float | None) -> str:
-    return "-" if v is None else f"{v:.1f}"
+# ------------------------------------------------------------------ rendering
+def _fmt(v: Any) -> str:
+    return f"{v:.1f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else "-"
+
+
+def _plain(text: str) -> str:
+    """One line of visible text: line breaks, control and format characters (bidi
+    overrides, zero-width marks) become spaces."""
+    return "".join(" " if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp") else ch for ch in str(text))
+
+
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]|~])")
+
+
+def md_cell(value: Any) -> str:
+    """A markdown table cell showing ``value`` as plain text: one line, HTML escaped, and the
+    characters that make tables, emphasis, code or links (``| * _ ` [ ] ~ \\``) backslash-escaped."""
+    return _MD_SPECIAL.sub(r"\\\1", html.escape(_plain(value), quote=True))
+
+
+def _agent_label(r: dict[str, Any]) -> str:
+    """The agent column: the name, with the privileged or reported note."""
+    if r["reported"]:
+        return f"*{md_cell(r['agent'])} (reported: {md_cell(r['source'])})*"
+    return md_cell(r["agent"]) + (" (privileged reference)" if r["privileged"] else "")
+
+
+def _md_row(r: dict[str, Any]) -> str:
+    ci = "-" if r["low"] is None or r["high"] is None else f"[{_fmt(r['low'])}, {_fmt(r['high'])}]"
+    commit = md_cell(r["commit"]) + ("+dirty" if r["dirty"] else "")
+    cells = [_agent_label(r), _fmt(r["rate"]), ci, md_cell(r["episodes"] or "-"), md_cell(r["executor"]),
+             md_cell(r["training"]), md_cell(r["date"]), commit, md_cell(r["verified"] or "-")]
+    return "| " + " | ".join(cells) + " |"
 
 
 def render_markdown(root: Path = DEFAULT_DIR) -> str:
@@ -109,19 +437,45 @@ def render_markdown(root: Path = DEFAULT_DIR) -> str:
              "Generated by `tfp-bench leaderboard` from the results files in this folder. "
              "Success in percent with Wilson 95% intervals over the protocol's test seeds. "
              "Rows marked *reported* are numbers printed in the TFP paper, **not run here** "
-             "(the A1 rows come from a real robot, not this simulation).", ""]
+             "(the A1 rows come from a real robot, not this simulation). "
+             "A commit marked *+dirty* was evaluated from a working tree with uncommitted changes; "
+             "*verified* names the date and commit of the last `tfp-bench verify` that re-ran "
+             "seeds of the entry and got the same episodes.", ""]
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):
-            lines += [f"## {env_id} — {track} track", "",
-                      "| agent | success % | 95% CI | episodes | executor | training | date | commit |",
-                      "|---|---|---|---|---|---|---|---|"]
-            for r in rows:
-                agent = f"*{r['agent']} (reported: {r['source']})*" if r["reported"] else r["agent"]
-                ci = "-" if r["low"] is None else f"[{_fmt(r['low'])}, {_fmt(r['high'])}]"
-                lines.append(f"| {agent} | {_fmt(r['rate'])} | {ci} | {r['episodes'] or '-'} | "
-                             f"{r['executor']} | {r['training']} | {r['date']} | {r['commit']} |")
+            lines += [f"## {md_cell(env_id)} — {md_cell(track)} track", "",
+                      "| agent | success % | 95% CI | episodes | executor | training | date | commit | verified |",
+                      "|---|---|---|---|---|---|---|---|---|"]
+            lines += [_md_row(r) for r in rows]
             lines.append("")
     return "\n".join(lines)
+
+
+def _html_label(r: dict[str, Any]) -> str:
+    """The escaped bar label: name, then reported / privileged / training / dirty / verified notes."""
+    if r["reported"]:
+        return html.escape(_plain(r["agent"]) + " (reported)")
+    text = _plain(r["agent"]) + (" (privileged reference)" if r["privileged"] else "")
+    text += f" [{_plain(r['training'])}]" if r["training"] != "-" else ""
+    text += " [dirty]" if r["dirty"] else ""
+    text += f" [{_plain(r['verified'])}]" if r["verified"] else ""
+    return html.escape(text)
+
+
+def _bar(i: int, r: dict[str, Any], bar_h: int, label_w: int, width: int) -> list[str]:
+    """The SVG elements of one row: label, bar, error bar and value."""
+    y = 10 + i * bar_h
+    out = [f"<text x='0' y='{y + 14}' font-size='12'>{_html_label(r)}</text>",
+           f"<rect class='{'rep' if r['reported'] else 'run'}' x='{label_w}' y='{y + 3}' "
+           f"width='{width * r['rate'] / 100:.1f}' height='{bar_h - 8}'/>"]
+    if isinstance(r["low"], (int, float)) and isinstance(r["high"], (int, float)):
+        x0, x1 = label_w + width * r["low"] / 100, label_w + width * r["high"] / 100
+        yc = y + bar_h / 2 - 1
+        out.append(f"<line x1='{x0:.1f}' x2='{x1:.1f}' y1='{yc}' y2='{yc}' stroke='black'/>"
+                   f"<line x1='{x0:.1f}' x2='{x0:.1f}' y1='{yc - 4}' y2='{yc + 4}' stroke='black'/>"
+                   f"<line x1='{x1:.1f}' x2='{x1:.1f}' y1='{yc - 4}' y2='{yc + 4}' stroke='black'/>")
+    out.append(f"<text x='{label_w + width + 8}' y='{y + 14}' font-size='12'>{_fmt(r['rate'])}</text>")
+    return out
 
 
 def render_html(root: Path = DEFAULT_DIR) -> str:
@@ -129,29 +483,17 @@ def render_html(root: Path = DEFAULT_DIR) -> str:
              "<style>body{font-family:sans-serif;max-width:900px;margin:2em auto}"
              "td,th{padding:2px 8px;text-align:left}.rep{fill:#bbb}.run{fill:#3a7bd5}</style></head><body>",
              "<h1>tfp-bench leaderboard</h1><p>Success (%) with Wilson 95% error bars. Grey bars are numbers "
-             "reported in the TFP paper, not run here.</p>"]
+             "reported in the TFP paper, not run here. [dirty]: evaluated from a working tree with uncommitted "
+             "changes; [verified ...]: seeds re-run by tfp-bench verify gave the same episodes.</p>"]
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):
             bar_h, label_w, width = 22, 260, 400
-            height = bar_h * len(rows) + 30
-            svg = [f"<svg width='{label_w + width + 60}' height='{height}' role='img'>"]
+            svg = [f"<svg width='{label_w + width + 60}' height='{bar_h * len(rows) + 30}' role='img'>"]
             for i, r in enumerate(rows):
-                y = 10 + i * bar_h
-                w = width * r["rate"] / 100
-                extra = " (reported)" if r["reported"] else (f" [{r['training']}]" if r["training"] != "-" else "")
-                label = html.escape(r["agent"] + extra)
-                svg.append(f"<text x='0' y='{y + 14}' font-size='12'>{label}</text>")
-                svg.append(f"<rect class='{'rep' if r['reported'] else 'run'}' x='{label_w}' y='{y + 3}' "
-                           f"width='{w:.1f}' height='{bar_h - 8}'/>")
-                if r["low"] is not None:
-                    x0, x1 = label_w + width * r["low"] / 100, label_w + width * r["high"] / 100
-                    yc = y + bar_h / 2 - 1
-                    svg.append(f"<line x1='{x0:.1f}' x2='{x1:.1f}' y1='{yc}' y2='{yc}' stroke='black'/>"
-                               f"<line x1='{x0:.1f}' x2='{x0:.1f}' y1='{yc - 4}' y2='{yc + 4}' stroke='black'/>"
-                               f"<line x1='{x1:.1f}' x2='{x1:.1f}' y1='{yc - 4}' y2='{yc + 4}' stroke='black'/>")
-                svg.append(f"<text x='{label_w + width + 8}' y='{y + 14}' font-size='12'>{r['rate']:.1f}</text>")
+                svg += _bar(i, r, bar_h, label_w, width)
             svg.append("</svg>")
-            parts.append(f"<h2>{html.escape(env_id)} &mdash; {html.escape(track)} track</h2>" + "".join(svg))
+            parts.append(f"<h2>{html.escape(_plain(env_id))} &mdash; {html.escape(_plain(track))} track</h2>"
+                         + "".join(svg))
     parts.append("</body></html>")
     return "\n".join(parts)
 

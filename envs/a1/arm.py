@@ -1,7 +1,7 @@
 """MJCF of a Galaxea-A1-like arm built from primitives.
 
-Joint frames, limits, efforts and link masses follow the vendor URDF
-(``shared/reference/galaxea_a1.md``): six revolute joints about their local z axes,
+Joint frames, limits, efforts and link masses follow Galaxea's published A1 URDF: six
+revolute joints about their local z axes,
 and a parallel gripper of two mirrored slide joints, 0-30 mm travel each.
 The arm is driven by position actuators whose force ranges are the URDF efforts.
 """

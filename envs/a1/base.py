@@ -5,7 +5,8 @@ A task subclasses :class:`A1TaskEnv` and fills in the scene it adds, how an epis
 initialised, what of its objects is visible, and how success is evaluated.
 
 Order of work inside :meth:`A1TaskEnv.step` (fixed, relied on by the tasks):
-  1. validate and clip the action, write actuator targets;
+  1. validate and clip the action, write actuator targets (``ee_delta``: move the TCP
+     target and solve IK for it, ``ee_control.py``);
   2. run ``n_substeps`` physics steps (``control_dt / physics_dt``);
   3. if the physics diverged: restore the last good state, truncate, flag it in ``info``;
   4. the task updates its privileged bookkeeping (:meth:`_after_step`: events, stage);
@@ -15,6 +16,7 @@ Order of work inside :meth:`A1TaskEnv.step` (fixed, relied on by the tasks):
 from __future__ import annotations
 
 import atexit
+import math
 import os
 import weakref
 from dataclasses import dataclass
@@ -27,9 +29,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from ..inputs import check_options, check_seed, is_int
 from ..registry import SIMULATORS
-from ..spaces import instruction_space, validate_box_action
+from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, encode_events, failure_code,
+                      instruction_entry, instruction_entry_space, validate_box_action)
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
+from .ee_control import CONTROL_MODES, EEController, ee_action_space
 from .scene import HOME_QPOS, build_scene_xml
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["mujoco"].obs_modes
@@ -37,6 +42,17 @@ CAMERAS: tuple[str, ...] = ("front", "wrist")
 N_ARM: int = 6
 ACTION_DIM: int = N_ARM + 1
 PROPRIO_DIM: int = N_ARM + 1
+
+
+MAX_CONTROL_DT: float = 1.0     # s; the tasks run at 0.05
+MIN_PHYSICS_DT: float = 1e-4    # s; the tasks run at 0.0025
+
+
+def _check_real(name: str, value: Any, what: str) -> None:
+    """ValueError unless ``value`` is a finite real number (not a bool, str or None)."""
+    if (isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating))
+            or not (is_int(value) or math.isfinite(value))):
+        raise ValueError(f"{name} must be a finite number {what}, got {value!r}")
 
 
 _LIVE_ENVS: "weakref.WeakSet[A1TaskEnv]" = weakref.WeakSet()
@@ -57,9 +73,11 @@ class A1EnvConfig:
     """Simulation settings shared by the A1 tasks.
 
     Attributes:
-        control_dt: seconds per env step (20 Hz by default).
-        physics_dt: MuJoCo timestep; ``control_dt`` must be a whole multiple of it.
-        image_size: (height, width) of each camera image in the rgb modes.
+        control_dt: seconds per env step (20 Hz by default), a finite number in (0, 1].
+        physics_dt: MuJoCo timestep, a finite number in [1e-4, control_dt];
+            ``control_dt`` must be a whole multiple of it.
+        image_size: (height, width) of each camera image in the rgb modes, integers in
+            [16, 1024].
         home_noise: half-width (rad) of the uniform noise on the arm's home joints,
             drawn at reset and by the experts when they return home, so a start pose
             and an end pose come from the same distribution.
@@ -75,15 +93,28 @@ class A1EnvConfig:
     settle_steps: int = 10
 
     def __post_init__(self) -> None:
-        if self.physics_dt <= 0 or self.control_dt <= 0:
-            raise ValueError(f"control_dt and physics_dt must be > 0, got "
-                             f"control_dt={self.control_dt}, physics_dt={self.physics_dt}")
+        # Types and bounds first, so that no bad value reaches round(), MuJoCo or a
+        # reset that would run for hours (control_dt=1e6 s, physics_dt=1e-9 s).
+        _check_real("control_dt", self.control_dt, f"of seconds in (0, {MAX_CONTROL_DT:g}]")
+        if not 0 < self.control_dt <= MAX_CONTROL_DT:
+            raise ValueError(f"control_dt must be in (0, {MAX_CONTROL_DT:g}] seconds, got {self.control_dt!r}")
+        _check_real("physics_dt", self.physics_dt, f"of seconds in [{MIN_PHYSICS_DT:g}, control_dt]")
+        if not MIN_PHYSICS_DT <= self.physics_dt <= self.control_dt:
+            raise ValueError(f"physics_dt must be in [{MIN_PHYSICS_DT:g}, control_dt={self.control_dt!r}] "
+                             f"seconds, got {self.physics_dt!r}")
         ratio = self.control_dt / self.physics_dt
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(f"control_dt ({self.control_dt}) must be a whole multiple of "
                              f"physics_dt ({self.physics_dt}); the ratio is {ratio:.6g}")
-        if (len(self.image_size) != 2 or any(int(s) != s or s < 16 or s > 1024 for s in self.image_size)):
-            raise ValueError(f"image_size must be (height, width) integers in [16, 1024], got {self.image_size}")
+        size = self.image_size
+        if (isinstance(size, (str, bytes)) or not isinstance(size, (tuple, list, np.ndarray)) or len(size) != 2
+                or not all(is_int(s) and 16 <= s <= 1024 for s in size)):
+            raise ValueError(f"image_size must be (height, width) integers in [16, 1024], got {size!r}")
+        object.__setattr__(self, "image_size", (int(size[0]), int(size[1])))
+        _check_real("home_noise", self.home_noise, "of radians")
+        _check_real("home_tolerance", self.home_tolerance, "of radians")
+        if not is_int(self.settle_steps) or self.settle_steps < 0:
+            raise ValueError(f"settle_steps must be an integer >= 0, got {self.settle_steps!r}")
         if self.home_noise < 0 or self.home_tolerance <= self.home_noise:
             raise ValueError(f"need 0 <= home_noise < home_tolerance, got home_noise={self.home_noise}, "
                              f"home_tolerance={self.home_tolerance}")
@@ -103,14 +134,26 @@ class A1TaskEnv(gym.Env):
 
     Timing: control at 20 Hz (``control_dt = 0.05`` s), physics ``physics_dt = 0.0025`` s
     (20 substeps per control step). Both are constructor arguments; ``control_dt`` must be
-    a whole multiple of ``physics_dt`` (ValueError otherwise). A reset puts the arm at home
+    in (0, 1] s, ``physics_dt`` in [1e-4 s, ``control_dt``] and ``control_dt`` a whole
+    multiple of ``physics_dt`` (ValueError otherwise, naming the argument). ``reset`` takes
+    a seed in [0, 2**32) or None and options as a dict or None (``envs/inputs.py``; a
+    ValueError otherwise, before any work). A reset puts the arm at home
     plus uniform joint noise (``A1EnvConfig.home_noise``), lets the task place its
     objects, then simulates ``settle_steps`` control steps so the objects come to rest.
 
-    Action (7,) float: absolute joint-position targets for the six arm joints (radians,
-    within the joint limits) and a gripper command in [0, 1] (0 = fully open, 30 mm per
-    finger; 1 = fully closed). Values outside the bounds are clipped to them; an action of
-    the wrong shape or dtype, or with NaN/inf, raises ValueError naming the action space.
+    Action: the ``control_mode`` constructor argument picks the interface (None: the
+    task's ``default_control_mode``; ``joint_pos`` for the v0 ids, ``ee_delta`` for v1).
+    ``joint_pos``: (7,) float, absolute joint-position targets for the six arm joints
+    (radians, within the joint limits) and a gripper command in [0, 1] (0 = fully open,
+    30 mm per finger; 1 = fully closed). ``ee_delta``: (5,) float in [-1, 1], a TCP
+    position delta (x, y, z; 1 = 2 cm per step), a yaw delta (1 = 0.1 rad per step) and
+    an absolute gripper command (-1 = fully open, +1 = fully closed) for a TCP target that
+    the env keeps pointing down inside a workspace and follows with IK at control rate
+    (``ee_control.py`` states the workspace and solver); at reset the home pose is
+    straightened to point down and the target starts there. In both, values outside the
+    bounds are clipped to them; an action of the wrong shape or dtype, or with NaN/inf,
+    raises ValueError naming the action space. ``action_kind`` is ``joint_position`` or
+    ``delta`` accordingly. The observation is the same in both modes.
 
     Observation (dict; ``obs_mode`` is ``state``, ``rgb`` or ``state+rgb``):
         ``proprio`` (7,): arm joint positions (6) and mean finger opening in metres (1).
@@ -122,9 +165,20 @@ class A1TaskEnv(gym.Env):
         ``fixtures`` (N_fix, 4), state modes: fixture position (3) and yaw (1).
         ``front_rgb``, ``wrist_rgb`` (H, W, 3) uint8, rgb modes (128 x 128 by default,
         ``image_size=(H, W)``).
-        ``instruction``: the task's language instruction, a ``gymnasium.spaces.Text``
-        (every mode).
+        ``instruction``: the task's language instruction (every mode), in the form the
+        ``instruction`` constructor argument picks (``envs/spaces.py``): ``"text"``
+        (default) a ``gymnasium.spaces.Text`` string; ``"tokens"`` the same words as
+        int64 ids in a ``Box(0, len(INSTRUCTION_VOCAB), (16,))``, word ``w`` as
+        ``INSTRUCTION_VOCAB.index(w) + 1``, padded with 0 (``decode_instruction``
+        reverses it), for clients without Text support such as
+        ``gymnasium.wrappers.FlattenObservation``; ``"none"`` leaves the entry out.
     No step counter, stage, count or velocity is observed.
+
+    Vector envs: ``gym.make_vec(id, num_envs=N)`` works with ``vectorization_mode`` sync
+    and async. The instruction space is :class:`~tfp_bench.envs.spaces.InstructionText`,
+    which makes Gymnasium 1.4's async mode with shared memory (its default) return the
+    real strings, where a plain ``spaces.Text`` comes back as strings of 'a';
+    ``vector_kwargs={"shared_memory": False}`` needs no such help.
 
     Reward: 1.0 on every step where the task's success condition holds, else 0.0.
     Episodes never terminate early (``terminated`` is always False): they end at the
@@ -135,7 +189,17 @@ class A1TaskEnv(gym.Env):
     ``info`` (privileged ground truth, only here, never in the observation): the task's
     ``success``, ``stage``, ``events``, ``object_poses`` and ``failure_tag`` (Stage,
     Repeat, Target or Exec, or None on success; each task's docstring says what they mean
-    there), plus ``physics_unstable``, ``elapsed_steps`` and ``arm_at_home``.
+    there), plus ``physics_unstable``, ``elapsed_steps`` and ``arm_at_home``. The
+    ``info`` constructor argument picks their form: ``"readable"`` (default; strings,
+    lists, dicts, None as above) or ``"numeric"``, where every value is a number or a
+    fixed-shape numeric array so that batched wrappers can stack it (TorchRL's
+    ``GymEnv("tfp_bench:" + id, num_envs=N, instruction="tokens", info="numeric")``; its
+    info reader takes no strings, lists, dicts or None; see docs/tasks.md): ``events``
+    becomes a bool flag per name of the task's ``event_names`` (which happened at this
+    step), ``failure_tag`` the tag's index in ``FAILURE_TAGS`` (Stage 0, Repeat 1,
+    Target 2, Exec 3) or -1 on success (``failure_tag_name`` decodes either form), and
+    each task's docstring gives the form of its other structured keys. The values mean
+    the same in both forms and stay in ``info``.
 
     Scripted experts: ``envs/<task>_expert.py`` on the shared motion planner of
     ``expert.py`` (privileged state, damped-least-squares IK, straight Cartesian segments
@@ -149,20 +213,28 @@ class A1TaskEnv(gym.Env):
     n_fixtures: int = 0
     #: reset options a task accepts (besides none).
     valid_options: tuple[str, ...] = ()
+    #: every event name ``info["events"]`` can hold; the numeric info flags them in this order.
+    event_names: tuple[str, ...] = ()
+    #: the action interface when ``control_mode`` is None (one of ``CONTROL_MODES``).
+    default_control_mode: str = "joint_pos"
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None,
                  image_size: tuple[int, int] = (128, 128), physics_dt: float = 0.0025,
-                 control_dt: float = 0.05) -> None:
+                 control_dt: float = 0.05, instruction: str = "text", info: str = "readable",
+                 control_mode: str | None = None) -> None:
+        self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
+        self.info_mode = check_choice("info", info, INFO_MODES)
+        self.control_mode = check_choice("control_mode", self.default_control_mode if control_mode is None
+                                         else control_mode, CONTROL_MODES)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, "
                              f"{', '.join(self.metadata['render_modes'])}")
-        self.config = A1EnvConfig(control_dt=control_dt, physics_dt=physics_dt,
-                                  image_size=tuple(image_size))
+        self.config = A1EnvConfig(control_dt=control_dt, physics_dt=physics_dt, image_size=image_size)
         self.obs_mode = obs_mode
         self.render_mode = render_mode
-        xml = build_scene_xml(self._task_xml(), physics_dt=physics_dt, image_size=self.config.image_size,
+        xml = build_scene_xml(self._task_xml(), physics_dt=self.config.physics_dt, image_size=self.config.image_size,
                               task_assets=self._task_assets())
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
@@ -178,9 +250,15 @@ class A1TaskEnv(gym.Env):
         self.home_qpos = HOME_QPOS.copy()
         self._elapsed = 0
 
-        low = np.concatenate([ARM_JOINT_LIMITS[:, 0], [0.0]]).astype(np.float32)
-        high = np.concatenate([ARM_JOINT_LIMITS[:, 1], [1.0]]).astype(np.float32)
-        self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        #: the ``ee_delta`` controller (TCP target + IK), None in ``joint_pos`` mode
+        self.ee_controller: EEController | None = None
+        if self.control_mode == "ee_delta":
+            self.ee_controller = EEController(self.model)
+            self.action_space = ee_action_space()
+        else:
+            low = np.concatenate([ARM_JOINT_LIMITS[:, 0], [0.0]]).astype(np.float32)
+            high = np.concatenate([ARM_JOINT_LIMITS[:, 1], [1.0]]).astype(np.float32)
+            self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.observation_space = self._make_observation_space()
 
     # ----------------------------------------------------------------- task hooks
@@ -202,12 +280,22 @@ class A1TaskEnv(gym.Env):
         """(n_fixtures, 4) fixture position and yaw."""
         raise NotImplementedError
 
+    def _check_options(self, options: dict[str, Any]) -> None:
+        """ValueError for a reset option value of the wrong type or out of range, before the
+        reset does any work (values that depend on the episode's draws are checked in
+        :meth:`_init_episode`)."""
+
     def _after_step(self) -> None:
         """Update privileged bookkeeping (events, stage) after physics."""
 
     def _task_info(self) -> dict[str, Any]:
         """Privileged info: must hold ``success``, ``stage``, ``events``, ``failure_tag``."""
         raise NotImplementedError
+
+    def _numeric_task_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        """``info`` with the task's structured values (dicts, names) in a fixed-shape numeric
+        form, for ``info="numeric"``; ``events`` and ``failure_tag`` are the base class's."""
+        return info
 
     # ------------------------------------------------------------------- helpers
     def _jid(self, name: str) -> int:
@@ -231,6 +319,12 @@ class A1TaskEnv(gym.Env):
         """(7,) world position and (w, x, y, z) quaternion of a body."""
         b = self._bid(body)
         return np.concatenate([self.data.xpos[b], self.data.xquat[b]])
+
+    @property
+    def action_kind(self) -> str:
+        """What an action means to learned agents (``registry.ACTION_KINDS``):
+        ``joint_position`` in ``joint_pos`` mode, ``delta`` in ``ee_delta`` mode."""
+        return "delta" if self.ee_controller is not None else "joint_position"
 
     @property
     def arm_qpos(self) -> np.ndarray:
@@ -273,23 +367,32 @@ class A1TaskEnv(gym.Env):
             h, w = self.config.image_size
             for cam in CAMERAS:
                 d[f"{cam}_rgb"] = spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8)
-        d["instruction"] = instruction_space()
+        entry = instruction_entry_space(self.instruction_mode)
+        if entry is not None:
+            d["instruction"] = entry
         return spaces.Dict(d)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        # Every argument is checked before any state changes (envs/inputs.py: one rule for
+        # seeds and options across the envs; the task checks its option values).
+        seed = check_seed(seed)
+        options = check_options(options, type(self).__name__, self.valid_options)
+        self._check_options(options)
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(self.valid_options))
-        if unknown:
-            valid = ", ".join(self.valid_options) or "(none)"
-            raise ValueError(f"unknown reset option(s) {unknown} for {type(self).__name__}; valid options: {valid}")
         rng = self.np_random
         mujoco.mj_resetData(self.model, self.data)
         noise = rng.uniform(-self.config.home_noise, self.config.home_noise, size=N_ARM)
         q0 = HOME_QPOS + noise
+        ctrl0 = q0
+        if self.ee_controller is not None:
+            # commanded to the pose straightened to point down (the TCP target starts there);
+            # the arm starts at q0 and reaches it during the settle steps, stopping inside
+            # the joints' friction band as it does after any motion (started exactly at the
+            # commanded pose it would sit there exactly, which an end state never does)
+            _, ctrl0 = self.ee_controller.reset(q0)
         self.data.qpos[self._arm_qadr] = q0
         self.data.qpos[self._finger_qadr] = FINGER_TRAVEL
-        self.data.ctrl[:N_ARM] = q0
+        self.data.ctrl[:N_ARM] = ctrl0
         self.data.ctrl[N_ARM:] = FINGER_TRAVEL
         self.instruction = self._init_episode(rng, options)
         mujoco.mj_forward(self.model, self.data)
@@ -304,13 +407,19 @@ class A1TaskEnv(gym.Env):
         return self._observation(), info
 
     def validate_action(self, action: Any) -> np.ndarray:
-        """The action as float64 (7,), clipped to the bounds, or ValueError."""
+        """The action as float64 of the action space's shape ((7,) ``joint_pos``, (5,)
+        ``ee_delta``), clipped to the bounds, or ValueError."""
         return validate_box_action(action, self.action_space)
 
     def step(self, action):
         act = self.validate_action(action)
-        self.data.ctrl[:N_ARM] = act[:N_ARM]
-        self.data.ctrl[N_ARM:] = FINGER_TRAVEL * (1.0 - act[N_ARM])
+        if self.ee_controller is None:
+            self.data.ctrl[:N_ARM] = act[:N_ARM]
+            self.data.ctrl[N_ARM:] = FINGER_TRAVEL * (1.0 - act[N_ARM])
+        else:
+            q, grip = self.ee_controller.step(act)
+            self.data.ctrl[:N_ARM] = q
+            self.data.ctrl[N_ARM:] = FINGER_TRAVEL * (1.0 - grip)
         warn_before = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
         mujoco.mj_step(self.model, self.data, nstep=self.config.n_substeps)
         unstable = (self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > warn_before
@@ -335,6 +444,11 @@ class A1TaskEnv(gym.Env):
         info["physics_unstable"] = physics_unstable
         info["elapsed_steps"] = self._elapsed
         info["arm_at_home"] = self.arm_at_home()
+        if self.info_mode == "numeric":
+            info = self._numeric_task_info(info)
+            info["events"] = encode_events(info["events"], self.event_names)
+            info["failure_tag"] = failure_code(info["failure_tag"])
+            check_numeric_info(info, type(self).__name__)
         return info
 
     def _observation(self) -> dict[str, Any]:
@@ -347,7 +461,8 @@ class A1TaskEnv(gym.Env):
         if self.obs_mode in ("rgb", "state+rgb"):
             for cam in CAMERAS:
                 obs[f"{cam}_rgb"] = self.render_camera(cam)
-        obs["instruction"] = self.instruction
+        if self.instruction_mode != "none":
+            obs["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
         return obs
 
     def render_camera(self, camera: str) -> np.ndarray:

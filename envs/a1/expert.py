@@ -1,18 +1,26 @@
 """Motion primitives shared by the A1 scripted experts.
 
 An expert reads privileged simulator state (``env.unwrapped``) and turns a task plan
-into a queue of 7-D actions (joint targets + gripper), planned one segment at a time
-from the state at the moment the segment is planned. Every segment is a straight
-Cartesian TCP path with a minimum-jerk time profile, solved to joint targets with IK,
-so chunks are smooth; durations are scaled by seeded random factors and separated by
-seeded random pauses, so timing varies between demonstrations.
+into a queue of actions, planned one segment at a time from the state at the moment the
+segment is planned. Every segment is a straight Cartesian TCP path with a minimum-jerk
+time profile, so chunks are smooth; durations are scaled by seeded random factors and
+separated by seeded random pauses, so timing varies between demonstrations.
+
+The env's ``control_mode`` picks what the queue holds. ``joint_pos``: (7,) joint targets
+(each path point solved with IK) + gripper in [0, 1]. ``ee_delta``: (5,) normalised
+deltas of the env's TCP target that step it exactly through the path points (the expert
+replays the env's target arithmetic, so the target it predicts is the env's), + gripper
+in [-1, 1]; a segment is lengthened where needed so that no step exceeds the interface's
+limits (2 cm per axis, 0.1 rad), and the move home goes to the pointing-down pose of the
+drawn home joints (the pose an ``ee_delta`` reset starts from). The seeded draws are the
+same in both modes.
 
 One signature for every expert::
 
     expert = SomeExpert(rng)            # rng: np.random.Generator
     expert.reset(env)                   # after env.reset()
-    action = expert.act(env)            # (7,) next action, consumed
-    chunk = expert.predict_chunk(env, H)  # (H, 7) next H actions, not consumed
+    action = expert.act(env)            # (Da,) next action, consumed
+    chunk = expert.predict_chunk(env, H)  # (H, Da) next H actions, not consumed
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import numpy as np
 
 from ..motion import min_jerk
 from .base import A1TaskEnv, N_ARM
+from .ee_control import hold_command, servo_stiffness, tcp_yaw
 from .ik import ArmIK, down_rotation
 from .scene import HOME_QPOS
 
@@ -59,7 +68,15 @@ class ExpertConfig:
 
 
 class A1Expert:
-    """Base of the A1 experts: a segment planner over a task-specific plan generator."""
+    """Base of the A1 experts: a segment planner over a task-specific plan generator.
+
+    ``gravity_feedforward`` (class attribute, False by default): in ``joint_pos`` mode, send
+    the joints of Cartesian moves as the command that holds them against gravity (what the
+    ``ee_delta`` controller does), so the TCP stops where planned instead of sagging by up
+    to ~1 cm; the move home stays a plain joint target, like a reset's.
+    """
+
+    gravity_feedforward: bool = False
 
     def __init__(self, rng: np.random.Generator, config: ExpertConfig = ExpertConfig()) -> None:
         if not isinstance(rng, np.random.Generator):
@@ -80,8 +97,15 @@ class A1Expert:
         self._queue.clear()
         self._q = env.arm_qpos.copy()
         self._grip = 0.0
-        self._pos, rot = self._ik.fk(self._q)
-        self._yaw = float(np.arctan2(-rot[0, 1], rot[1, 1]))
+        self._ee = env.ee_controller  # None in joint_pos mode
+        self._hold = False  # joint_pos + gravity_feedforward: command the holding joints
+        self._kp = servo_stiffness(env.model)
+        if self._ee is None:
+            self._pos, rot = self._ik.fk(self._q)
+            self._yaw = float(np.arctan2(-rot[0, 1], rot[1, 1]))
+        else:  # the env's TCP target, as the env will have it after each queued action
+            self._pos, self._yaw = self._ee.target
+            self._cmd_pos, self._cmd_yaw = self._pos.copy(), self._yaw
         self._plan = self.plan(env)
 
     def act(self, env) -> np.ndarray:
@@ -109,7 +133,37 @@ class A1Expert:
             self._queue.extend(seg)
 
     def _action(self) -> np.ndarray:
+        """The current command: joints + gripper, or (``ee_delta``) no motion + gripper."""
+        if self._ee is not None:
+            return self._ee_action(self._cmd_pos, self._cmd_yaw)
+        if self._hold:
+            q = hold_command(self._ik.model, self._ik.data, self._q, self._kp, self._ik.lo, self._ik.hi)
+            return np.concatenate([q, [self._grip]]).astype(np.float32)
         return np.concatenate([self._q, [self._grip]]).astype(np.float32)
+
+    def _ee_action(self, pos: np.ndarray, yaw: float) -> np.ndarray:
+        """(5,) float32 ``ee_delta`` action moving the env's TCP target to (``pos``, ``yaw``),
+        and the target the env will then hold (its own arithmetic, clipping included)."""
+        cfg = self._ee.config
+        a = np.empty(5)
+        a[:3] = (pos - self._cmd_pos) / cfg.pos_step
+        a[3] = (yaw - self._cmd_yaw) / cfg.yaw_step
+        a[4] = 2.0 * self._grip - 1.0
+        a = np.clip(a, -1.0, 1.0).astype(np.float32)
+        act = a.astype(np.float64)
+        self._cmd_pos = self._ee.clip_position(self._cmd_pos + cfg.pos_step * act[:3])
+        self._cmd_yaw = min(max(self._cmd_yaw + cfg.yaw_step * float(act[3]), -cfg.yaw_limit), cfg.yaw_limit)
+        return a
+
+    def _ee_steps(self, n: int, dist: float, dyaw: float) -> int:
+        """``n``, lengthened until no step of a minimum-jerk move of ``dist`` (m, largest
+        axis) and ``dyaw`` (rad) exceeds the ``ee_delta`` limits."""
+        cfg = self._ee.config
+        while True:
+            peak = float(np.max(np.diff(np.concatenate([[0.0], min_jerk(n)]))))
+            if peak * dist <= 0.999 * cfg.pos_step and peak * dyaw <= 0.999 * cfg.yaw_step:
+                return n
+            n += 1
 
     def _scale(self, steps: float) -> int:
         j = self.config.speed_jitter
@@ -121,18 +175,31 @@ class A1Expert:
         dist = float(np.linalg.norm(pos - self._pos)) + 0.05 * abs(yaw - self._yaw)
         n = self._scale(dist / ((speed or self.config.tcp_speed) * self._env.config.control_dt))
         start_p, start_yaw = self._pos.copy(), self._yaw
+        if self._ee is not None:
+            n = self._ee_steps(n, float(np.abs(pos - start_p).max()), abs(yaw - start_yaw))
+        self._hold = self.gravity_feedforward
         out = []
         for s in min_jerk(n):
             p = start_p + s * (pos - start_p)
             y = start_yaw + s * (yaw - start_yaw)
+            if self._ee is not None:
+                out.append(self._ee_action(p, y))
+                continue
             self._q, _ = self._ik.solve(p, down_rotation(y), self._q)
             out.append(self._action())
         self._pos, self._yaw = pos, yaw
         return out
 
     def move_joints(self, q_target: np.ndarray) -> list[np.ndarray]:
-        """Joint-space minimum-jerk move (used to return exactly to a home pose)."""
+        """Joint-space minimum-jerk move (used to return exactly to a home pose); in
+        ``ee_delta`` mode a Cartesian move to the pointing-down pose of ``q_target`` (6,)."""
+        if self._ee is not None:
+            pos, rot = self._ik.fk(q_target)
+            return self.move(pos, tcp_yaw(rot))
         start = self._q.copy()
+        if self._hold:  # start from the last command, the holding joints
+            start = hold_command(self._ik.model, self._ik.data, start, self._kp, self._ik.lo, self._ik.hi)
+        self._hold = False
         n = self._scale(np.abs(q_target - start).max() / (1.2 * self._env.config.control_dt))
         out = []
         for s in min_jerk(n):

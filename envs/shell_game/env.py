@@ -27,11 +27,15 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from ..inputs import check_options, check_seed, is_int
 from ..registry import SIMULATORS
-from ..spaces import instruction_space, validate_box_action
+from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
+                      instruction_entry, instruction_entry_space, validate_box_action)
 from .vulkan import require_vulkan
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["maniskill"].obs_modes
+#: the controller of TFP/ShellGameTouch-v0 and, by default, of the ManiSkill id (task.py)
+DEFAULT_CONTROL_MODE: str = "pd_ee_target_delta_pos"
 CONTROL_MODES: tuple[str, ...] = ("pd_ee_target_delta_pos", "pd_ee_delta_pos", "pd_joint_delta_pos",
                                   "pd_joint_target_delta_pos")
 CAMERAS = {"base_rgb": "base_camera", "hand_rgb": "hand_camera"}
@@ -58,7 +62,7 @@ class ShellGameConfig:
             no longer gives the same episode (see ``ShellGameTouchEnv``).
     """
 
-    control_mode: str = "pd_ee_target_delta_pos"
+    control_mode: str = DEFAULT_CONTROL_MODE
     robot_uids: str = "panda_wristcam"
     sim_backend: str = "physx_cpu"
     control_dt: float = 0.05
@@ -75,7 +79,9 @@ class ShellGameConfig:
         if self.sim_backend not in ("physx_cpu", "physx_cuda"):
             raise ValueError(f"unknown sim_backend {self.sim_backend!r}; valid: physx_cpu, physx_cuda")
         if self.control_dt != 0.05:
-            raise ValueError(f"ShellGameTouch runs at 20 Hz (control_dt 0.05), got control_dt={self.control_dt}")
+            raise ValueError(f"ShellGameTouch runs at 20 Hz (control_dt 0.05), got control_dt={self.control_dt!r}")
+        if not isinstance(self.rebuild_on_reset, (bool, np.bool_)):
+            raise ValueError(f"rebuild_on_reset must be True or False, got {self.rebuild_on_reset!r}")
 
 
 def _box(shape: tuple[int, ...], low: float = -np.inf, high: float = np.inf) -> spaces.Box:
@@ -102,7 +108,12 @@ class ShellGameTouchEnv(gym.Env):
     **Success Conditions:** at step 5 or later, the TCP within 0.08 m of the correct mug's
     origin and every arm joint speed <= 0.2 rad/s. Success ends the episode
     (``terminated``); otherwise it is truncated at 90 steps (the Gymnasium time limit of
-    the registration).
+    the registration). **Fail** (``info["fail"]``, ManiSkill's ``fail``): the episode
+    ended at a wrong mug, i.e. at step 90 without success and with the TCP within
+    0.08 m of a mug that does not hide the ball (the ``Target`` failure). It is only ever
+    true at step 90, so it ends no episode early (that step is then ``terminated`` as
+    well as truncated) and changes no reward; passing a wrong mug, or resting at one and
+    moving on, is not a fail.
 
     **Memory Requirement:** after step 5 nothing observable says which mug hides the
     ball: the mugs are identical kinematic bodies (the ball cannot nudge them), the ball
@@ -127,7 +138,9 @@ class ShellGameTouchEnv(gym.Env):
     evaluation needs: results must not depend on the order a worker runs its seeds in.
     Reset option ``ball_mug`` (analysis only): see :meth:`reset`.
 
-    Observation (a ``spaces.Dict``; ``instruction`` is a ``spaces.Text`` in every mode):
+    Observation (a ``spaces.Dict``; ``instruction`` in every mode, a ``spaces.Text`` by
+    default, or token ids or left out with ``instruction="tokens"`` / ``"none"``, as on
+    the A1 tasks: see ``A1TaskEnv`` and ``envs/spaces.py``):
       - ``state``: ``proprio`` (18,) Panda qpos (9) and qvel (9); ``tcp_pose`` (7,)
         position and wxyz quaternion; ``mugs`` (3, 7) the three mug poses (zeros while
         they are out of the scene, steps 0-4); ``ball`` (3,) the ball's position while it
@@ -148,9 +161,12 @@ class ShellGameTouchEnv(gym.Env):
     ``info`` (privileged, never observed): ``oracle_info`` (the ball's mug: 0 left,
     1 centre, 2 right, -y to +y), ``ball_hidden``, ``touched`` (TCP within 0.08 m of the
     correct mug after the cue), ``near_wrong_mug``, ``robot_static``,
-    ``tcp_to_goal_dist``, ``elapsed_steps``, and as on the A1 tasks ``success``,
-    ``stage`` (0 cue, 1 search, 2 touched; ``stage_name``) and ``failure_tag`` (None on
-    success; Target - ended within 0.08 m of a wrong mug; Exec - anywhere else).
+    ``tcp_to_goal_dist``, ``elapsed_steps``, ``fail`` (see Success Conditions), and as on
+    the A1 tasks ``success``, ``stage`` (0 cue, 1 search, 2 touched; ``stage_name``) and
+    ``failure_tag`` (None on success; Target - ended within 0.08 m of a wrong mug; Exec -
+    anywhere else). With ``info="numeric"`` (as on the A1 tasks) ``failure_tag`` is a code
+    (Target 2, Exec 3, -1 on success) and ``stage_name`` is left out (it is
+    ``STAGES[stage]``); every other value is already a number.
 
     Expert (``expert.py``, privileged): holds still through the cue, moves to an
     answer-independent hover point over the cluster, and only from step 16 on (after any
@@ -159,7 +175,10 @@ class ShellGameTouchEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, obs_mode: str = "state", render_mode: str | None = None, **config: Any) -> None:
+    def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
+                 info: str = "readable", **config: Any) -> None:
+        self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
+        self.info_mode = check_choice("info", info, INFO_MODES)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
         if render_mode not in (None, "rgb_array"):
@@ -184,21 +203,26 @@ class ShellGameTouchEnv(gym.Env):
             obs.update(mugs=_box((3, 7)), ball=_box((3,)), ball_visible=_box((1,), 0.0, 1.0))
         for key in self.cameras:
             obs[key] = spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
-        obs["instruction"] = instruction_space()
+        entry = instruction_entry_space(self.instruction_mode)
+        if entry is not None:
+            obs["instruction"] = entry
         self.observation_space = spaces.Dict(obs)
         self._last_info: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Options: ``ball_mug`` (0, 1 or 2) puts the ball under that mug and leaves every
-        other draw of the seed unchanged (for analysis; evaluation never sets it)."""
+        """Options: ``ball_mug`` (an integer 0, 1 or 2) puts the ball under that mug and leaves
+        every other draw of the seed unchanged (for analysis; evaluation never sets it).
+        ``seed`` is None or an integer in [0, 2**32), as on every tfp-bench env."""
+        # Seeds and options follow the rule of every tfp-bench env (``envs/inputs.py``),
+        # checked before any work.
+        seed = check_seed(seed)
+        options = check_options(options, "ShellGameTouchEnv", ("ball_mug",))
+        mug = options.get("ball_mug")
+        if mug is not None and not (is_int(mug) and 0 <= mug <= 2):
+            raise ValueError(f"reset option ball_mug must be an integer 0, 1 or 2 (left, centre, right), "
+                             f"got {mug!r}")
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"ball_mug"})
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown} for ShellGameTouchEnv; valid options: ball_mug")
-        if options.get("ball_mug") not in (None, 0, 1, 2):
-            raise ValueError(f"reset option ball_mug must be 0, 1 or 2 (left, centre, right), got {options['ball_mug']!r}")
         if seed is None:
             seed = int(self.np_random.integers(2**31 - 1))
         raw, info = self.task.reset(seed=int(seed), options=options)
@@ -262,7 +286,8 @@ class ShellGameTouchEnv(gym.Env):
             out["ball_visible"] = _np(extra["ball_visible"])[0].astype(np.float32)
         for key, cam in self.cameras.items():
             out[key] = _np(raw["sensor_data"][cam]["rgb"])[0].astype(np.uint8)
-        out["instruction"] = self.instruction
+        if self.instruction_mode != "none":
+            out["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
         return out
 
     def _info(self, raw: dict) -> dict[str, Any]:
@@ -272,11 +297,16 @@ class ShellGameTouchEnv(gym.Env):
         wrong = bool(_scalar(raw["near_wrong_mug"]))
         stage = 2 if success else int(hidden)
         tag = None if success else ("Target" if wrong else "Exec")
-        return {"success": success, "stage": stage, "stage_name": STAGES[stage],
+        info = {"success": success, "fail": bool(_scalar(raw["fail"])), "stage": stage, "stage_name": STAGES[stage],
                 "oracle_info": int(_scalar(raw["oracle_info"])), "ball_hidden": hidden, "touched": touched,
                 "near_wrong_mug": wrong, "robot_static": bool(_scalar(raw["is_robot_static"])),
                 "tcp_to_goal_dist": float(_scalar(raw["tcp_to_goal_dist"])),
                 "elapsed_steps": int(_scalar(raw["elapsed_steps"])), "failure_tag": tag}
+        if self.info_mode == "numeric":   # stage_name is STAGES[stage]
+            del info["stage_name"]
+            info["failure_tag"] = failure_code(tag)
+            check_numeric_info(info, type(self).__name__)
+        return info
 
 
 def _np(x: Any) -> np.ndarray:

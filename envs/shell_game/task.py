@@ -13,6 +13,20 @@ state that makes episodes depend on earlier ones; ``reconfiguration_freq=0`` re-
 instead, and batched envs keep one scene. A rebuild runs ManiSkill's forced
 ``gc.collect()``, most of the original's reset time, only every ``GC_EVERY``-th time
 (see ``_clear``; timings in benchmarks/README.md).
+
+Defaults as ManiSkill users make it (``gym.make("TFP-ShellGameTouch-v0")``): the
+controller is ``pd_ee_target_delta_pos``, the 4-D end-effector one of
+TFP/ShellGameTouch-v0 (``env.DEFAULT_CONTROL_MODE``; ``control_mode=`` picks another).
+``evaluate()`` (ManiSkill's ``info``) holds ManiSkill's ``success`` and ``fail``
+booleans: ``success`` is the task's success condition; ``fail`` means the episode ended
+at a wrong mug: at its last step (step 90, ``MAX_EPISODE_STEPS``) without success and
+with the TCP within ``GOAL_THRESH`` (0.08 m) of a mug that does not hide the ball. A
+wrong mug passed on the way, or rested at and left, is no fail, so ``fail`` ends no
+episode early (ManiSkill terminates on ``success | fail``) and the task's rules stay
+as they were. ``sparse`` reward stays 1 on success and 0 otherwise (ManiSkill's default
+sparse reward would subtract ``fail``). Privileged values (``oracle_info``,
+``near_wrong_mug``, ``fail``...) are only in ``info``; the observation's extras are
+``_get_obs_extra``'s.
 """
 
 from __future__ import annotations
@@ -34,6 +48,7 @@ from mani_skill.utils.structs.pose import Pose
 
 from ..registry import TASKS
 from . import mug
+from .env import DEFAULT_CONTROL_MODE
 
 MANISKILL_ID = "TFP-ShellGameTouch-v0"
 MAX_EPISODE_STEPS = TASKS["TFP/ShellGameTouch-v0"].max_episode_steps  # one definition: the task table
@@ -43,6 +58,9 @@ INSTRUCTION = "touch the mug that hides the red ball"
 
 @register_env(MANISKILL_ID, max_episode_steps=MAX_EPISODE_STEPS)
 class ShellGameTouchTask(BaseEnv):
+    """The batched ManiSkill task; its defaults and its ``success`` and ``fail`` are in the
+    module docstring, the task's facts in ``env.py:ShellGameTouchEnv``."""
+
     SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
     SUPPORTED_REWARD_MODES = ["normalized_dense", "dense", "sparse", "none"]
     agent: Panda | PandaWristCam
@@ -60,6 +78,8 @@ class ShellGameTouchTask(BaseEnv):
                  num_envs: int = 1, reconfiguration_freq: int | None = None, **kwargs) -> None:
         self.robot_init_qpos_noise = robot_init_qpos_noise
         kwargs.setdefault("sim_config", dict(sim_freq=100, control_freq=20))
+        if kwargs.get("control_mode") is None:   # the 4-D end-effector controller, as TFP/ShellGameTouch-v0
+            kwargs["control_mode"] = DEFAULT_CONTROL_MODE
         if reconfiguration_freq is None:
             # One CPU env rebuilds its scene at every reset: PhysX keeps per-scene state
             # (broadphase and contact-pair order) across a re-pose, so with a reused scene
@@ -196,8 +216,12 @@ class ShellGameTouchTask(BaseEnv):
         static = self.agent.is_static(self.STATIC_THRESH)
         near_wrong = ((dists <= self.GOAL_THRESH) & covered[:, None]).clone()
         near_wrong[idx, self.oracle_info] = False
-        return dict(success=placed & static, is_obj_placed=placed, is_robot_static=static,
-                    near_wrong_mug=near_wrong.any(-1), tcp_to_goal_dist=dist, ball_hidden=covered,
+        near_wrong = near_wrong.any(-1)
+        success = placed & static
+        # fail: the episode ended at a wrong mug (only at its last step; see the module doc)
+        fail = near_wrong & ~success & (self._steps() >= MAX_EPISODE_STEPS)
+        return dict(success=success, fail=fail, is_obj_placed=placed, is_robot_static=static,
+                    near_wrong_mug=near_wrong, tcp_to_goal_dist=dist, ball_hidden=covered,
                     oracle_info=self.oracle_info.clone())
 
     def _get_obs_extra(self, info: dict) -> dict[str, torch.Tensor]:
@@ -220,6 +244,10 @@ class ShellGameTouchTask(BaseEnv):
         reward = reach + static_reward * placed + info["is_robot_static"].float() * placed
         reward = reward * info["ball_hidden"].float()
         return torch.where(info["success"], torch.full_like(reward, 3.0), reward)
+
+    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
+        """1 on success, else 0 (ManiSkill's default would also give -1 on ``fail``)."""
+        return info["success"].float()
 
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
         return self.compute_dense_reward(obs=obs, action=action, info=info) / 3.0

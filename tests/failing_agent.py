@@ -1,0 +1,41 @@
+"""A plugin agent that raises mid-episode on one seed, for the evaluation-failure tests:
+``--agent tests.failing_agent:FailOnSeed``."""
+
+from __future__ import annotations
+
+import os
+
+from tfp_bench.agents.scripted import RandomAgent
+from tfp_bench.protocol import test_seeds
+
+#: names the seed to fail on (``none``: fail on none); default: the 5th test seed
+FAIL_SEED_ENV = "TFP_TEST_FAIL_SEED"
+#: when set, the path of a file each episode's seed is appended to as it starts
+SEED_LOG_ENV = "TFP_TEST_SEED_LOG"
+
+
+def fail_seed() -> int | None:
+    """The seed FailOnSeed raises on, from the environment (read when an episode starts)."""
+    value = os.environ.get(FAIL_SEED_ENV, str(test_seeds(5)[4]))
+    return None if value == "none" else int(value)
+
+
+class FailOnSeed(RandomAgent):
+    """The random agent, except that on the third query of seed :func:`fail_seed` it
+    raises RuntimeError. ``config()`` is the random agent's, so a run folder of it
+    resumes whatever seed it fails on."""
+
+    name = "fail-on-seed"
+
+    def reset(self, seed: int) -> None:
+        super().reset(seed)
+        self.seed, self.queries = seed, 0
+        if os.environ.get(SEED_LOG_ENV):
+            with open(os.environ[SEED_LOG_ENV], "a") as f:  # appends of one short line do not interleave
+                f.write(f"{seed}\n")
+
+    def act(self, obs, dt, instruction):
+        self.queries += 1
+        if self.queries == 3 and self.seed == fail_seed():
+            raise RuntimeError(f"FailOnSeed fails on seed {self.seed}")
+        return super().act(obs, dt, instruction)

@@ -1,0 +1,112 @@
+"""The leaderboard's commands: submit, render, compare, verify by re-running."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+
+from tfp_bench.progress import make_progress
+
+from . import common
+from .common import _fail, _leaderboard_root, app, console
+
+
+@app.command("leaderboard")
+def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default ./leaderboards)")) -> None:
+    """Render LEADERBOARD.md and index.html of a leaderboard folder from its entries."""
+    from tfp_bench.leaderboard import render
+
+    md_path, html_path = render(_leaderboard_root(root, must_exist=True))
+    console.print(f"rendered {md_path} and {html_path}")
+
+
+@app.command("compare")
+def compare_(results: list[str] = typer.Argument(..., help="results.json files of one env"),
+             baseline: str = typer.Option("reactive", help="agent the differences are taken against")) -> None:
+    """Print a markdown table: success, Wilson 95% CI, difference to a baseline, failure tags."""
+    from tfp_bench.compare import comparison_table, load_results
+
+    try:
+        print(comparison_table(load_results(results), baseline))
+    except ValueError as exc:
+        _fail(str(exc))
+
+
+@app.command("submit")
+def submit_(results: str = typer.Argument(..., help="path of a results.json"),
+            root: str = typer.Option("", help="leaderboard folder (default ./leaderboards)"),
+            replace: bool = typer.Option(False, help="replace an existing entry of the same agent"),
+            allow_dirty: bool = typer.Option(False, help="accept a file evaluated from a modified (dirty) tree; "
+                                             "the leaderboard flags it")) -> None:
+    """Validate a results file and add it to the leaderboard (every problem is listed)."""
+    from tfp_bench.leaderboard import SubmissionError, render, submit
+
+    dest_root = _leaderboard_root(root, must_exist=False)
+    try:
+        dest = submit(results, dest_root, replace=replace, allow_dirty=allow_dirty)
+    except SubmissionError as exc:
+        console.print(f"[red]rejected[/red] {escape(results)}:")
+        for q in exc.problems:
+            console.print(f"  - {escape(q)}")
+        raise typer.Exit(1)
+    render(dest_root)
+    console.print(f"accepted -> {dest}")
+
+
+@app.command("verify")
+def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboard entry or a run's)"),
+            episodes: int = typer.Option(5, min=1, help="how many of the file's seeds to re-run"),
+            seeds: str = typer.Option("", help="comma-separated seeds to re-run instead of a random draw"),
+            draw_seed: int = typer.Option(-1, help="seed of the random draw of seeds (default: fresh, printed)"),
+            checkpoint: list[str] = typer.Option([], help="checkpoint file or folder to search by sha256 "
+                                                 "(repeatable; ./checkpoints is always searched)"),
+            root: str = typer.Option("", help="leaderboard folder whose verified marks to update "
+                                     "(default ./leaderboards, when the file is one of its entries)")) -> None:
+    """Re-run seeds of a results file with its agent and checkpoint; exit 1 if any episode differs."""
+    import secrets
+
+    from tfp_bench.verify import VerificationError, draw_seeds, load_document, verify
+
+    try:
+        doc = load_document(results)
+        if seeds:
+            chosen = [int(x) for x in seeds.split(",") if x.strip()]
+        else:
+            draw = draw_seed if draw_seed >= 0 else secrets.randbits(32)
+            chosen = draw_seeds([int(x) for x in doc["seeds"]], episodes, draw)
+            console.print(f"re-running {len(chosen)} of {len(doc['seeds'])} seeds (draw seed {draw}): {chosen}")
+        with make_progress(console) as prog:
+            task = prog.add_task(f"verify {doc['agent']['name']} on {doc['env']['id']}", total=len(chosen), status="")
+            report = verify(doc, chosen, [*checkpoint, common.OUT.checkpoints],
+                            on_episode=lambda s, same: prog.update(task, advance=1, status=f"{s}: "
+                                                                   f"{'same' if same else 'DIFFERENT'}"))
+    except (VerificationError, ValueError) as exc:
+        _fail(str(exc))
+    if not report.ok:
+        console.print(f"[red]not verified:[/red] {len(report.mismatches)} of {len(chosen)} episodes differ")
+        for s, diff in report.mismatches.items():
+            console.print(f"  seed {s}: " + ", ".join(f"{k} recorded {a!r}, re-run {b!r}" for k, (a, b) in diff.items()))
+        raise typer.Exit(1)
+    commit = report.commit.get("git_commit") or "unknown commit"
+    console.print(f"[green]verified:[/green] {len(chosen)} of {len(chosen)} episodes identical at {commit[:8]}"
+                  + (" (dirty tree)" if report.commit.get("git_dirty") else ""))
+    _record_verified(Path(results), _leaderboard_root(root, must_exist=False) if root else common.OUT.leaderboards,
+                     report)
+
+
+def _record_verified(path: Path, root: Path, report) -> None:
+    """Mark the entry verified when ``path`` is an entry of the leaderboard at ``root``."""
+    import datetime as _dt
+
+    from tfp_bench.leaderboard import entry_paths, record_verified
+    from tfp_bench.results import file_sha256
+
+    if not root.is_dir() or path.resolve() not in {p.resolve() for p in entry_paths(root)}:
+        return
+    rel = path.resolve().relative_to(root.resolve()).as_posix()
+    record_verified(root, rel, {"file_sha256": file_sha256(path), "seeds": report.seeds,
+                                "episodes": len(report.seeds), "commit": report.commit.get("git_commit"),
+                                "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()})
+    console.print(f"marked verified in {root / 'verified.json'}")
