@@ -1,12 +1,16 @@
 """Env steps/s for each A1 task and obs mode, side by side in one run with a raw MuJoCo
 loop over the same model (mj_step x substeps + the same renders) and, where installed,
-ManiSkill's PickCube-v1 on CPU.
+ManiSkill's PickCube-v1 on CPU; and, per A1 task, ``control_mode="ee_delta"`` (TCP
+target deltas, IK inside the env) against ``control_mode="joint_pos"``, state obs, each
+replaying its own expert's actions.
 
     .venv/bin/python benchmarks/env_throughput.py [--steps 300]
 
 Targets (issue 2): env / raw-MuJoCo >= 0.8 in every mode; state steps/s >= 2x
-PickCube-v1 state; two-camera rgb steps/s >= 5x PickCube-v1 one-camera rgb. The cores
-are shared and noisy: read the ratios, not the absolute numbers.
+PickCube-v1 state; two-camera rgb steps/s >= 5x PickCube-v1 one-camera rgb;
+ee_delta / joint_pos >= 0.8. The cores are shared and noisy: read the ratios, not the
+absolute numbers (the ee comparison alternates the two modes and keeps each one's best
+of ``--repeats`` runs).
 """
 
 from __future__ import annotations
@@ -24,8 +28,8 @@ from tfp_bench.envs.a1.arm import FINGER_TRAVEL
 from tfp_bench.envs.a1.base import CAMERAS, OBS_MODES
 
 
-def expert_actions(env_id: str, n: int) -> np.ndarray:
-    env = gym.make(env_id)
+def expert_actions(env_id: str, n: int, control_mode: str = "joint_pos") -> np.ndarray:
+    env = gym.make(env_id, control_mode=control_mode)
     env.reset(seed=0)
     ex = make_expert(env_id, expert_rng(0))
     ex.reset(env)
@@ -34,8 +38,8 @@ def expert_actions(env_id: str, n: int) -> np.ndarray:
     return acts
 
 
-def time_env(env_id: str, mode: str, actions: np.ndarray) -> float:
-    env = gym.make(env_id, obs_mode=mode, max_episode_steps=10**9)
+def time_env(env_id: str, mode: str, actions: np.ndarray, control_mode: str = "joint_pos") -> float:
+    env = gym.make(env_id, obs_mode=mode, max_episode_steps=10**9, control_mode=control_mode)
     env.reset(seed=0)
     t0 = time.perf_counter()
     for a in actions:
@@ -46,7 +50,7 @@ def time_env(env_id: str, mode: str, actions: np.ndarray) -> float:
 
 
 def time_raw(env_id: str, mode: str, actions: np.ndarray) -> float:
-    u = gym.make(env_id).unwrapped
+    u = gym.make(env_id, control_mode="joint_pos").unwrapped
     u.reset(seed=0)
     model, data = u.model, mujoco.MjData(u.model)
     data.qpos[:] = u.data.qpos
@@ -88,10 +92,44 @@ def time_pickcube(mode: str, steps: int) -> float | None:
     return steps / dt
 
 
+def time_controller(env_id: str, actions: np.ndarray) -> float:
+    """Microseconds per step of the ``ee_delta`` controller alone (target update + IK)."""
+    env = gym.make(env_id, control_mode="ee_delta")
+    env.reset(seed=0)
+    ctrl = env.unwrapped.ee_controller
+    acts = [np.asarray(a, dtype=np.float64) for a in actions]
+    t0 = time.perf_counter()
+    for a in acts:
+        ctrl.step(a)
+    dt = time.perf_counter() - t0
+    env.close()
+    return 1e6 * dt / len(acts)
+
+
+def control_mode_ratio(env_id: str, steps: int, repeats: int) -> tuple[float, float, float]:
+    """Best-of-``repeats`` state steps/s of ``joint_pos`` and ``ee_delta`` (alternated), and
+    the controller's microseconds per step."""
+    acts = {m: expert_actions(env_id, steps, m) for m in ("joint_pos", "ee_delta")}
+    best = {m: 0.0 for m in acts}
+    for _ in range(repeats):
+        for m, a in acts.items():
+            best[m] = max(best[m], time_env(env_id, "state", a, control_mode=m))
+    return best["joint_pos"], best["ee_delta"], time_controller(env_id, acts["ee_delta"])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--repeats", type=int, default=3, help="alternated runs per control mode (best kept)")
+    p.add_argument("--only-control-modes", action="store_true", help="run only the ee_delta / joint_pos table")
     args = p.parse_args()
+    print(f"{'env':28s} {'joint_pos st/s':>15s} {'ee_delta st/s':>14s} {'ee/joint':>9s} {'IK us/step':>11s}"
+          "   (state obs, target ee/joint >= 0.8)")
+    for env_id in A1_ENV_IDS:
+        j, e, us = control_mode_ratio(env_id, args.steps, args.repeats)
+        print(f"{env_id:28s} {j:15.1f} {e:14.1f} {e / j:9.2f} {us:11.1f}")
+    if args.only_control_modes:
+        return
     pick = {m: time_pickcube(m, args.steps) for m in ("state", "rgb")}
     print(f"{'env':28s} {'mode':10s} {'env st/s':>9s} {'raw st/s':>9s} {'env/raw':>8s} {'vs PickCube':>12s}")
     for env_id in A1_ENV_IDS:

@@ -288,9 +288,12 @@ class CountingPickPlaceV1Env(CountingPickPlaceEnv):
 
     **Memory Requirement:** as v0: blocks in the bin are hidden and M is random, and the
     expert takes the row's far end each time, so the remaining row looks like a fresh row
-    of fewer blocks (its blocks are never touched: they stay inside a fresh row's jitter);
-    from the first drop to the end the agent must count its drops and, at home, remember
-    that it has finished.
+    of fewer blocks (its blocks are never touched: they stay where they stood, inside a
+    fresh row's jitter); from the first drop to the end the agent must count its drops
+    and, at home, remember that it has finished. The visible count is only partly
+    uninformative: given N, a fresh row holds N+1 to N+3 blocks and a finished one 1 to 3,
+    so the count alone tells a start from a finished state in about 83% of episodes
+    (always for N = 3); the rows' geometry adds nothing to that.
 
     Options, observation and ``info`` are v0's (see ``CountingPickPlaceEnv``).
     """

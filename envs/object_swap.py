@@ -112,11 +112,13 @@ class ObjectSwapEnv(A1TaskEnv):
     **This version leaks; ``TFP/ObjectSwap-v1`` replaces it** (v0 stays registered,
     unchanged, for its committed leaderboard entries). A reset puts each block within
     1.0 cm of its pad centre on each axis, success accepts 3 cm, and the expert's final
-    placements spread to 1.64 cm: 7 of 24 expert end states had a block outside the start
-    support against 0 of 200 resets, and the rule "an offset above 1 cm or |yaw| above
-    0.35 rad means done" told end from start 72% of the time, so a reactive policy can
-    partly tell "not started" from "done" (and can succeed by leaving such a note in the
-    scene). The expert also picks its first block by a coin.
+    placements spread to 1.6 cm (its joint targets sag under gravity): 7 of 24 expert end
+    states had a block outside the start support against 0 of 200 resets, and the rule
+    "an offset above 1 cm or |yaw| above 0.35 rad means done" told end from start 72% of
+    the time (on 150 held-out seeds: 33% of end states outside, and a cross-validated
+    classifier on the largest offset and yaw right 64% of the time), so a reactive policy
+    can partly tell "not started" from "done", and an agent can succeed by leaving such a
+    note in the scene. The expert also picks its first block by a coin.
 
     ``info`` (privileged, for analysis only): ``stage`` (0 start, 1 first block on the
     buffer, 2 second block moved, 3 swapped), ``events`` (``grasp:<block>``,

@@ -63,10 +63,33 @@ def _simulator_available(request):
             require_simulator(sim)
 
 
-def rollout_expert(env_id: str, seed: int, obs_mode: str = "state"):
+def expert_cases() -> list:
+    """(env_id, control_mode) of every A1 task in each control mode, as pytest params, once
+    per distinct env: an id whose class only changes an earlier id's default control mode
+    (``CountingPickPlaceV1Env``) runs the same episodes in each mode, so it is left out
+    (``tests/test_envs.py`` checks that those episodes are the same)."""
+    from tfp_bench.envs.a1.ee_control import CONTROL_MODES
+
+    out, seen = [], set()
+    for spec in TASKS.values():
+        if spec.simulator != "mujoco":
+            continue
+        cls = spec.env_class()
+        own = {k for k in vars(cls) if not k.startswith("__")} - {"default_control_mode"}
+        behaviour = cls.__mro__[1] if not own else cls
+        for mode in CONTROL_MODES:
+            key = (behaviour, spec.expert, mode)
+            if key not in seen:
+                seen.add(key)
+                out.append(pytest.param(spec.id, mode, marks=[pytest.mark.mujoco], id=f"{spec.id}-{mode}"))
+    return out
+
+
+def rollout_expert(env_id: str, seed: int, obs_mode: str = "state", control_mode: str | None = None):
     """(first obs, last obs, last info) of one expert episode; ``info["first_success_step"]``
-    is added: the first step from which success held to the end (None if it never did)."""
-    env = gym.make(env_id, obs_mode=obs_mode)
+    is added: the first step from which success held to the end (None if it never did).
+    ``control_mode`` None: the task's default."""
+    env = gym.make(env_id, obs_mode=obs_mode, **({} if control_mode is None else {"control_mode": control_mode}))
     first, _ = env.reset(seed=seed)
     expert = make_expert(env_id, expert_rng(seed))
     expert.reset(env)
@@ -82,12 +105,13 @@ def rollout_expert(env_id: str, seed: int, obs_mode: str = "state"):
 
 @pytest.fixture(scope="session")
 def expert_runs():
-    cache: dict[str, list] = {}
+    cache: dict[tuple[str, str | None], list] = {}
 
-    def get(env_id: str):
-        if env_id not in cache:
-            cache[env_id] = [rollout_expert(env_id, s) for s in EXPERT_SEEDS]
-        return cache[env_id]
+    def get(env_id: str, control_mode: str | None = None):
+        key = (env_id, control_mode)
+        if key not in cache:
+            cache[key] = [rollout_expert(env_id, s, control_mode=control_mode) for s in EXPERT_SEEDS]
+        return cache[key]
 
     return get
 

@@ -52,6 +52,42 @@ def test_out_of_range_is_clipped(env):
     assert u.data.ctrl[6] == pytest.approx(0.0)  # gripper command 1 (closed) after clipping
 
 
+@pytest.fixture
+def ee_env():
+    e = gym.make("TFP/ObjectSwap-v0", control_mode="ee_delta")
+    e.reset(seed=0)
+    yield e
+    e.close()
+
+
+def test_ee_wrong_shape_dtype_and_non_finite(ee_env):
+    with pytest.raises(ValueError, match=r"shape \(5,\) in Box\(-1.0, 1.0, \(5,\), float32\), got shape \(7,\)"):
+        ee_env.step(np.zeros(7))
+    with pytest.raises(ValueError, match=r"real-valued.*got dtype"):
+        ee_env.step(np.array(["a"] * 5))
+    a = np.zeros(5)
+    a[3] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or inf at indices \[3\].*Box"):
+        ee_env.step(a)
+
+
+def test_ee_out_of_range_is_clipped(ee_env):
+    u = ee_env.unwrapped
+    before, _ = u.ee_controller.target
+    ee_env.step(np.array([5.0, 0.0, 0.0, 0.0, 5.0]))
+    after, _ = u.ee_controller.target
+    np.testing.assert_allclose(after - before, [u.ee_controller.config.pos_step, 0.0, 0.0], atol=1e-15)
+    assert u.data.ctrl[6] == pytest.approx(0.0)  # gripper command +1 (closed) after clipping
+
+
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
+@pytest.mark.parametrize("mode", ["torque", "ee", "", 3, ["ee_delta"]], ids=repr)
+def test_unknown_control_mode(env_id, mode):
+    with pytest.raises(ValueError, match=r"unknown control_mode " + re.escape(repr(mode))
+                       + r"; valid: 'joint_pos', 'ee_delta'"):
+        gym.make(env_id, control_mode=mode)
+
+
 def test_unknown_obs_mode():
     with pytest.raises(ValueError, match=r"unknown obs_mode 'depth'; valid obs modes: state, rgb, state\+rgb"):
         gym.make("TFP/ObjectSwap-v0", obs_mode="depth")
@@ -199,6 +235,7 @@ def test_seed_rule_accepts_numpy_ints_and_the_range_end(env_id):
 
 
 OPTION_KEY = {"TFP/ObjectSwap-v0": ("red_on", "pad_a"), "TFP/CountingPickPlace-v0": ("n_target", 2),
+              "TFP/ObjectSwap-v1": ("red_on", "pad_a"), "TFP/CountingPickPlace-v1": ("n_target", 2),
               "TFP/ShellGameTouch-v0": ("ball_mug", 1)}
 
 

@@ -8,8 +8,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import tfp_bench
-from tfp_bench.envs import A1_ENV_IDS, ENV_IDS
+from tfp_bench.envs import A1_ENV_IDS, ENV_IDS, task_spec
 from tfp_bench.envs.a1.base import OBS_MODES
+from tfp_bench.envs.a1.ee_control import CONTROL_MODES
 
 STATE_KEYS = {"proprio", "objects", "fixtures", "instruction"}
 RGB_KEYS = {"proprio", "front_rgb", "wrist_rgb", "instruction"}
@@ -20,12 +21,29 @@ def test_register_envs_accepts_the_package():
     assert set(ENV_IDS) <= set(gym.registry)
 
 
+@pytest.mark.parametrize("control_mode", CONTROL_MODES)
 @pytest.mark.parametrize("obs_mode", OBS_MODES)
 @pytest.mark.parametrize("env_id", A1_ENV_IDS)
-def test_check_env(env_id, obs_mode):
-    env = gym.make(env_id, obs_mode=obs_mode, image_size=(64, 64))
+def test_check_env(env_id, obs_mode, control_mode):
+    env = gym.make(env_id, obs_mode=obs_mode, image_size=(64, 64), control_mode=control_mode)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
+
+
+@pytest.mark.parametrize("env_id", A1_ENV_IDS)
+def test_default_control_mode_is_the_rows_action_kind(env_id):
+    """v0 rows act in joint_pos (their committed entries), v1 rows in ee_delta; the env says
+    which kind its actions are, in every mode."""
+    env = gym.make(env_id)
+    u = env.unwrapped
+    assert u.control_mode == ("joint_pos" if env_id.endswith("-v0") else "ee_delta")
+    assert u.action_kind == task_spec(env_id).action_kind
+    assert env.action_space.shape == ((7,) if u.control_mode == "joint_pos" else (5,))
+    env.close()
+    for mode, kind in (("joint_pos", "joint_position"), ("ee_delta", "delta")):
+        env = gym.make(env_id, control_mode=mode)
+        assert env.unwrapped.action_kind == kind
+        env.close()
 
 
 @pytest.mark.parametrize("obs_mode", OBS_MODES)
@@ -45,11 +63,12 @@ def test_observation_keys_and_shapes(env_id, obs_mode):
     env.close()
 
 
+@pytest.mark.parametrize("control_mode", CONTROL_MODES)
 @pytest.mark.parametrize("obs_mode", ["state", "rgb"])
 @pytest.mark.parametrize("env_id", A1_ENV_IDS)
-def test_same_seed_gives_bit_identical_episodes(env_id, obs_mode):
+def test_same_seed_gives_bit_identical_episodes(env_id, obs_mode, control_mode):
     def episode():
-        env = gym.make(env_id, obs_mode=obs_mode, image_size=(32, 32))
+        env = gym.make(env_id, obs_mode=obs_mode, image_size=(32, 32), control_mode=control_mode)
         obs, _ = env.reset(seed=11)
         env.action_space.seed(5)
         out = [obs]

@@ -1,15 +1,18 @@
-"""The scripted experts solve their tasks, and ObjectSwap's end looks like a start."""
+"""The scripted experts solve their tasks in each control mode, and ObjectSwap's end looks
+like a start (tests/test_leaks.py checks the tails on held-out seeds)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tfp_bench.envs import A1_ENV_IDS
 from tfp_bench.envs.a1.expert import min_jerk
 from tfp_bench.envs.object_swap import PAD_NAMES
 
-from .conftest import EXPERT_SEEDS
+from .conftest import EXPERT_SEEDS, expert_cases
+
+CASES = expert_cases()  # (env_id, control_mode) of every distinct A1 env
+SWAP_CASES = [c for c in CASES if "ObjectSwap" in c.values[0]]
 
 
 def test_min_jerk_profile():
@@ -18,19 +21,19 @@ def test_min_jerk_profile():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", A1_ENV_IDS)
-def test_expert_success_on_100_fixed_seeds(env_id, expert_runs):
-    runs = expert_runs(env_id)
+@pytest.mark.parametrize("env_id,control_mode", CASES)
+def test_expert_success_on_100_fixed_seeds(env_id, control_mode, expert_runs):
+    runs = expert_runs(env_id, control_mode)
     wins = sum(info["success"] for _, _, info in runs)
     tags = [info["failure_tag"] for _, _, info in runs if not info["success"]]
-    assert wins >= 98, f"{env_id}: expert solved {wins}/{len(EXPERT_SEEDS)}; failures {tags}"
+    assert wins >= 98, f"{env_id} ({control_mode}): expert solved {wins}/{len(EXPERT_SEEDS)}; failures {tags}"
 
 
 def test_expert_chunks_are_smooth_and_peek_does_not_consume():
     import gymnasium as gym
 
     from tfp_bench.envs import expert_rng, make_expert
-    
+
     env = gym.make("TFP/ObjectSwap-v0")
     env.reset(seed=5)
     expert = make_expert("TFP/ObjectSwap-v0", expert_rng(5))
@@ -43,10 +46,42 @@ def test_expert_chunks_are_smooth_and_peek_does_not_consume():
     env.close()
 
 
+@pytest.mark.parametrize("env_id", ["TFP/ObjectSwap-v1", "TFP/CountingPickPlace-v1"])
+def test_ee_expert_replays_the_env_target_exactly(env_id):
+    """In ee_delta mode the expert's deltas step the env's TCP target through its plan: the
+    target it predicts is the env's, bit for bit, and no delta is clipped."""
+    import gymnasium as gym
+
+    from tfp_bench.envs import expert_rng, make_expert
+
+    env = gym.make(env_id)
+    env.reset(seed=7)
+    u = env.unwrapped
+    expert = make_expert(env_id, expert_rng(7))
+    expert.reset(env)
+    chunk = expert.predict_chunk(env, 60)
+    acted = np.stack([expert.act(env) for _ in range(60)])
+    np.testing.assert_array_equal(chunk, acted)
+    assert chunk.shape == (60, 5) and np.abs(chunk).max() <= 1.0
+    assert np.abs(chunk[:, :4]).max() > 0.5  # it moves, near the interface's limits
+    expert.reset(env)
+    checked = 0
+    for _ in range(250):
+        env.step(expert.act(env))
+        if not expert._queue:  # every planned action executed: the env holds the planned target
+            pos, yaw = u.ee_controller.target
+            np.testing.assert_array_equal(pos, expert._cmd_pos)
+            assert yaw == expert._cmd_yaw
+            checked += 1
+    assert checked >= 8
+    env.close()
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", A1_ENV_IDS)
-def test_expert_timing_varies_and_finishes_with_idle_time(env_id, expert_runs):
-    done = np.array([info["first_success_step"] for _, _, info in expert_runs(env_id) if info["success"]])
+@pytest.mark.parametrize("env_id,control_mode", CASES)
+def test_expert_timing_varies_and_finishes_with_idle_time(env_id, control_mode, expert_runs):
+    done = np.array([info["first_success_step"] for _, _, info in expert_runs(env_id, control_mode)
+                     if info["success"]])
     assert done.std() > 5, f"expert finish steps barely vary: std {done.std():.1f}"
     assert done.max() < 450 - 40, "expert finishes too close to the episode end"
 
@@ -72,8 +107,9 @@ def _ks_statistic(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @pytest.mark.slow
-def test_object_swap_end_state_matches_start_distribution(expert_runs):
-    runs = [r for r in expert_runs("TFP/ObjectSwap-v0") if r[2]["success"]]
+@pytest.mark.parametrize("env_id,control_mode", SWAP_CASES)
+def test_object_swap_end_state_matches_start_distribution(env_id, control_mode, expert_runs):
+    runs = [r for r in expert_runs(env_id, control_mode) if r[2]["success"]]
     start = np.stack([_pad_relative(f) for f, _, _ in runs]).reshape(-1, 3)
     end = np.stack([_pad_relative(l) for _, l, _ in runs]).reshape(-1, 3)
     n = len(start)

@@ -137,9 +137,11 @@ class A1TaskEnv(gym.Env):
     in (0, 1] s, ``physics_dt`` in [1e-4 s, ``control_dt``] and ``control_dt`` a whole
     multiple of ``physics_dt`` (ValueError otherwise, naming the argument). ``reset`` takes
     a seed in [0, 2**32) or None and options as a dict or None (``envs/inputs.py``; a
-    ValueError otherwise, before any work). A reset puts the arm at home
-    plus uniform joint noise (``A1EnvConfig.home_noise``), lets the task place its
-    objects, then simulates ``settle_steps`` control steps so the objects come to rest.
+    ValueError otherwise, before any work). A reset puts the arm at home plus uniform
+    joint noise (``A1EnvConfig.home_noise``; in ``ee_delta`` mode the same draws give a
+    home TCP pose instead, see ``ee_control.py``), lets the task place its objects, then
+    simulates ``settle_steps`` control steps so the objects come to rest (the same seed
+    gives the same object layout in both control modes).
 
     Action: the ``control_mode`` constructor argument picks the interface (None: the
     task's ``default_control_mode``; ``joint_pos`` for the v0 ids, ``ee_delta`` for v1).
@@ -149,8 +151,8 @@ class A1TaskEnv(gym.Env):
     position delta (x, y, z; 1 = 2 cm per step), a yaw delta (1 = 0.1 rad per step) and
     an absolute gripper command (-1 = fully open, +1 = fully closed) for a TCP target that
     the env keeps pointing down inside a workspace and follows with IK at control rate
-    (``ee_control.py`` states the workspace and solver); at reset the home pose is
-    straightened to point down and the target starts there. In both, values outside the
+    (``ee_control.py`` states the workspace and solver); at reset the target starts at
+    a drawn home pose. In both, values outside the
     bounds are clipped to them; an action of the wrong shape or dtype, or with NaN/inf,
     raises ValueError naming the action space. ``action_kind`` is ``joint_position`` or
     ``delta`` accordingly. The observation is the same in both modes.
@@ -381,15 +383,11 @@ class A1TaskEnv(gym.Env):
         super().reset(seed=seed)
         rng = self.np_random
         mujoco.mj_resetData(self.model, self.data)
-        noise = rng.uniform(-self.config.home_noise, self.config.home_noise, size=N_ARM)
-        q0 = HOME_QPOS + noise
-        ctrl0 = q0
-        if self.ee_controller is not None:
-            # commanded to the pose straightened to point down (the TCP target starts there);
-            # the arm starts at q0 and reaches it during the settle steps, stopping inside
-            # the joints' friction band as it does after any motion (started exactly at the
-            # commanded pose it would sit there exactly, which an end state never does)
-            _, ctrl0 = self.ee_controller.reset(q0)
+        if self.ee_controller is None:
+            noise = rng.uniform(-self.config.home_noise, self.config.home_noise, size=N_ARM)
+            q0 = ctrl0 = HOME_QPOS + noise
+        else:  # the same six draws, unscaled: the home TCP pose (ee_control.py) and its IK
+            q0, ctrl0 = self.ee_controller.reset(rng.uniform(-1.0, 1.0, size=N_ARM), HOME_QPOS)
         self.data.qpos[self._arm_qadr] = q0
         self.data.qpos[self._finger_qadr] = FINGER_TRAVEL
         self.data.ctrl[:N_ARM] = ctrl0

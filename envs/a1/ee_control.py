@@ -15,7 +15,10 @@ Action (5,) float in [-1, 1] (clipped; shape, dtype and NaN/inf checked as in jo
           ``(a + 1) / 2`` is joint mode's command in [0, 1] (0 open, 1 closed).
     ===== ================================================================================
 
-The target's approach axis always points straight down (``ik.down_rotation``). The
+The target's approach axis points down (``ik.down_rotation``), up to the episode's tilt:
+a small fixed rotation (within 0.02 rad about the TCP's x and y axes) drawn at reset with
+the start pose and kept for the whole episode, so that start poses span every joint
+direction (as joint mode's do) and a pose reached later has the same tilt. The
 workspace (``EEControlConfig``; TCP position, world frame: the arm base at the origin, +x
 away from the robot, +z up) is the box x in [0.15, 0.55] m, y in [-0.30, 0.30] m, z in
 [0.015, 0.30] m cut by the arm's reach, the ball of radius 0.58 m about (0, 0, -0.11) m;
@@ -29,10 +32,11 @@ step's IK solution, for at most ``ik_iters`` (3) iterations, stopping early at 1
 command sent to the position servos is that solution plus the static gravity torque at it
 divided by each servo's stiffness (kp), so that at rest the TCP sits at its target
 instead of sagging (by up to ~1 cm) under gravity; joint mode sends its targets as given.
-At reset the env's home pose (home joints + the reset's joint noise) is straightened to
-point down (same TCP position and yaw, fully converged IK) and commanded the same way, so
-a start pose and an end pose reached through this interface lie on the same set of poses;
-the target starts at that pose.
+At reset the target is a home pose drawn from the reset's six uniform draws in [-1, 1]
+(the draws joint mode scales into joint noise): TCP position home +- 0.5 cm per axis, yaw
++- 0.02 rad and the tilt (``home_pose``; every joint then within 0.07 rad of home); the
+arm starts exactly at its IK solution, commanded as above. A policy, or the expert, that
+returns home to a position and yaw drawn the same way ends in the start distribution.
 """
 
 from __future__ import annotations
@@ -61,9 +65,12 @@ class EEControlConfig:
         workspace_low, workspace_high: (3,) corners of the box (m, world frame) the TCP
             target is clipped to; low < high on every axis.
         reach_centre, reach_radius: the ball (m, world frame) the target is then kept in.
+        home_tcp: (3,) TCP position of the home pose (m).
+        home_pos_noise, home_yaw_noise, home_tilt_noise: half-widths of the uniform
+            home-pose draws (m per axis, rad, rad per tilt axis), >= 0.
         yaw_limit: the target yaw is clipped to [-yaw_limit, yaw_limit] (rad, in (0, pi)).
         ik_iters: largest number of IK iterations per control step (>= 1).
-        reset_iters: IK iterations that straighten the home pose at reset (>= 1).
+        reset_iters: IK iterations that solve the home pose at reset (>= 1).
         damping: Levenberg-Marquardt damping added to J J^T (> 0).
         pos_tol, rot_tol: the IK stops early below both (m, rad).
         step_limit: largest joint change per IK iteration (rad, > 0).
@@ -75,6 +82,10 @@ class EEControlConfig:
     workspace_high: tuple[float, float, float] = (0.55, 0.30, 0.30)
     reach_centre: tuple[float, float, float] = (0.0, 0.0, -0.11)
     reach_radius: float = 0.58
+    home_tcp: tuple[float, float, float] = (0.28, 0.0, 0.28)
+    home_pos_noise: float = 0.005
+    home_yaw_noise: float = 0.02
+    home_tilt_noise: float = 0.02
     yaw_limit: float = float(np.pi / 2)
     ik_iters: int = 3
     reset_iters: int = 100
@@ -98,9 +109,14 @@ class EEControlConfig:
         if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo) & np.isfinite(hi)) or np.any(lo >= hi):
             raise ValueError(f"EEControlConfig.workspace_low/high must be finite (3,) corners with low < high, "
                              f"got {self.workspace_low!r}, {self.workspace_high!r}")
-        c = np.asarray(self.reach_centre, float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"EEControlConfig.reach_centre must be a finite (3,) point, got {self.reach_centre!r}")
+        for name in ("reach_centre", "home_tcp"):
+            c = np.asarray(getattr(self, name), float)
+            if c.shape != (3,) or not np.all(np.isfinite(c)):
+                raise ValueError(f"EEControlConfig.{name} must be a finite (3,) point, got {getattr(self, name)!r}")
+        for name in ("home_pos_noise", "home_yaw_noise", "home_tilt_noise"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise ValueError(f"EEControlConfig.{name} must be a finite number >= 0, got {v!r}")
 
 
 def hold_command(model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray, kp: np.ndarray,
@@ -140,17 +156,27 @@ def gripper_command(a: float) -> float:
 
 def tcp_yaw(rot: np.ndarray) -> float:
     """Yaw (rad) of a TCP rotation (3, 3): the angle of its finger-opening axis (y) from
-    world y about world z (``ik.down_rotation``'s parameter)."""
+    world y about world z (``ik.down_rotation``'s parameter; exact under ``tilt_rotation``)."""
     return float(np.arctan2(-rot[0, 1], rot[1, 1]))
+
+
+def tilt_rotation(tilt: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation by ``tilt[0]`` about the TCP's x axis, then ``tilt[1]`` about its y
+    axis (radians), applied in the TCP frame: ``down_rotation(yaw) @ tilt_rotation(tilt)``
+    keeps the finger axis' heading, so its yaw stays ``yaw``."""
+    ca, sa, cb, sb = np.cos(tilt[0]), np.sin(tilt[0]), np.cos(tilt[1]), np.sin(tilt[1])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+    ry = np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
+    return rx @ ry
 
 
 class EEController:
     """The TCP target and its IK, on its own ``MjData`` (never the simulation's).
 
-    ``reset(q_home)`` straightens a home pose and starts the target there; ``step(action)``
-    moves the target by a validated (5,) action and returns the arm's joint command (6,)
-    and the gripper command in [0, 1]. ``target`` is the current (pos (3,), yaw); ``q`` the
-    IK solution (6,) for it.
+    ``reset(u, q_init)`` starts an episode at the home pose of draws ``u`` (6,);
+    ``step(action)`` moves the target by a validated (5,) action and returns the arm's joint
+    command (6,) and the gripper command in [0, 1]. ``target`` is the current (pos (3,),
+    yaw), ``tilt`` (2,) the episode's tilt, ``q`` the IK solution (6,) for the target.
     """
 
     def __init__(self, model: mujoco.MjModel, config: EEControlConfig = EEControlConfig(),
@@ -170,6 +196,8 @@ class EEController:
         self._err = np.zeros(6)
         self.pos = np.zeros(3)
         self.yaw = 0.0
+        self.tilt = np.zeros(2)
+        self._tilt_rot = np.eye(3)
         self.q = np.zeros(n_joints)
         self._rot = down_rotation(0.0)
         # position servos: force = kp (ctrl - q) - kv qdot, so a static torque tau needs
@@ -200,23 +228,26 @@ class EEController:
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self.site_id].copy(), self.data.site_xmat[self.site_id].reshape(3, 3).copy()
 
-    def down_pose(self, q: np.ndarray) -> tuple[np.ndarray, float]:
-        """The down-pointing TCP pose nearest joints ``q`` (6,): their TCP position (3,)
-        and yaw, with the tilt dropped."""
-        pos, rot = self.fk(q)
-        return pos, tcp_yaw(rot)
+    def home_pose(self, u: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """The home pose of uniform draws ``u`` (6,) in [-1, 1]: TCP position (3,), yaw and
+        tilt (2,), each the home value plus ``u`` times its noise half-width."""
+        cfg, u = self.config, np.asarray(u, dtype=np.float64)
+        pos = np.asarray(cfg.home_tcp, dtype=np.float64) + cfg.home_pos_noise * u[:3]
+        return pos, float(cfg.home_yaw_noise * u[3]), cfg.home_tilt_noise * u[4:6]
 
-    def reset(self, q_home: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Straighten ``q_home`` (6,) to point down and start the target there.
+    def reset(self, u: np.ndarray, q_init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Start an episode at the home pose of draws ``u`` (6,) (its tilt kept for the
+        episode), solved from joints ``q_init`` (6,).
 
-        Returns the joints (6,) of that pose (the reset's start joints) and their joint
-        command (6,).
+        Returns the pose's joints (6,) (the reset's start joints) and their command (6,).
         """
-        pos, yaw = self.down_pose(q_home)
+        pos, yaw, tilt = self.home_pose(u)
         self.pos = self.clip_position(pos)
         self.yaw = float(np.clip(yaw, -self.config.yaw_limit, self.config.yaw_limit))
-        self._rot = down_rotation(self.yaw)
-        self.q = np.clip(np.asarray(q_home, dtype=np.float64), self.lo, self.hi)
+        self.tilt = tilt
+        self._tilt_rot = tilt_rotation(tilt)
+        self._rot = down_rotation(self.yaw) @ self._tilt_rot
+        self.q = np.clip(np.asarray(q_init, dtype=np.float64), self.lo, self.hi)
         self.q = self._solve(self.config.reset_iters)
         return self.q.copy(), self._command()
 
@@ -230,7 +261,7 @@ class EEController:
         yaw = min(max(self.yaw + cfg.yaw_step * float(action[3]), -cfg.yaw_limit), cfg.yaw_limit)
         if yaw != self.yaw:
             self.yaw = yaw
-            self._rot = down_rotation(yaw)
+            self._rot = down_rotation(yaw) @ self._tilt_rot
         self.q = self._solve(cfg.ik_iters)
         return self._command(), gripper_command(action[4])
 

@@ -11,9 +11,9 @@ The env's ``control_mode`` picks what the queue holds. ``joint_pos``: (7,) joint
 deltas of the env's TCP target that step it exactly through the path points (the expert
 replays the env's target arithmetic, so the target it predicts is the env's), + gripper
 in [-1, 1]; a segment is lengthened where needed so that no step exceeds the interface's
-limits (2 cm per axis, 0.1 rad), and the move home goes to the pointing-down pose of the
-drawn home joints (the pose an ``ee_delta`` reset starts from). The seeded draws are the
-same in both modes.
+limits (2 cm per axis, 0.1 rad), and the move home goes to a TCP position and yaw drawn
+like an ``ee_delta`` reset's (``EEController.home_pose``). The seeded draws are the same
+in both modes.
 
 One signature for every expert::
 
@@ -223,7 +223,12 @@ class A1Expert:
         return [self._action()] * n
 
     def go_home(self) -> list[np.ndarray]:
-        """Return to a home pose drawn like the env's reset pose (same distribution)."""
+        """Return to a home pose drawn like the env's reset pose (same distribution): home
+        joints + noise, or in ``ee_delta`` mode a home TCP position and yaw (the env keeps
+        the episode's tilt)."""
+        if self._ee is not None:
+            pos, yaw, _ = self._ee.home_pose(self.rng.uniform(-1.0, 1.0, size=N_ARM))
+            return self.move(pos, yaw)
         noise = self._env.config.home_noise
         target = HOME_QPOS + self.rng.uniform(-noise, noise, size=N_ARM)
         return self.move_joints(target)

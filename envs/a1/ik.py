@@ -1,6 +1,7 @@
 """Damped-least-squares inverse kinematics for the A1 arm's TCP site.
 
-Used by the scripted experts (privileged planning), never by the environment itself.
+Used by the scripted experts (privileged planning); the env's ``ee_delta`` interface has
+its own few-iteration solver (``ee_control.py``) and shares only ``down_rotation``.
 The solver works on its own ``MjData`` so it never disturbs the simulation state.
 """
 
