@@ -63,11 +63,11 @@ def test_errors_name_the_problem(tmp_path):
         comparison_table([_doc("reactive", 9), _doc("reactive", 4)])
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(ValueError, match="bad.json: not a readable results file"):
+    with pytest.raises(ValueError, match="bad.json: cannot read a results file"):
         load_results([bad])
     partial = tmp_path / "partial.json"
     partial.write_text(json.dumps(_doc("gru", 5)))  # enough for the table, not a results file
-    with pytest.raises(ValueError, match="partial.json: not a valid results file: schema: expected"):
+    with pytest.raises(ValueError, match="partial.json is not a valid results file: schema: expected"):
         load_results([partial])
     entry = Path(__file__).resolve().parents[1] / "leaderboards/state/TFP_ObjectSwap-v0/random__adaptive__44136fa3.json"
     assert load_results([entry])[0]["agent"]["name"] == "random"

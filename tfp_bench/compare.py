@@ -16,21 +16,10 @@ from tfp_bench.stats import difference_interval, mcnemar_exact, wilson_interval
 
 def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
     """The results documents at ``paths``, each read size-capped and validated (any episode
-    count), or ValueError naming the file and its problems."""
-    from tfp_bench.leaderboard import SubmissionError, read_results
-    from tfp_bench.validation import validate_results
+    count, ``verify.load_document``), or ValueError naming the file and its problems."""
+    from tfp_bench.verify import load_document
 
-    docs = []
-    for p in paths:
-        try:
-            doc = read_results(p)
-        except SubmissionError as exc:
-            raise ValueError(f"{p}: not a readable results file ({'; '.join(exc.problems)})") from exc
-        problems = validate_results(doc, min_episodes=1)
-        if problems:
-            raise ValueError(f"{p}: not a valid results file: " + "; ".join(problems[:5]))
-        docs.append(doc)
-    return docs
+    return [load_document(p) for p in paths]
 
 
 def _paired(doc: dict[str, Any], base: dict[str, Any]) -> str:
