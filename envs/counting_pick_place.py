@@ -299,3 +299,4 @@ class CountingPickPlaceV1Env(CountingPickPlaceEnv):
     """
 
     default_control_mode = "ee_delta"
+    observe_tcp = True

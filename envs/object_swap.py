@@ -337,6 +337,7 @@ class ObjectSwapV1Env(ObjectSwapEnv):
     """
 
     default_control_mode = "ee_delta"
+    observe_tcp = True
     placement: BlockPlacement = BlockPlacement()
 
     def sample_block_offset(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:

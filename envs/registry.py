@@ -98,6 +98,8 @@ TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
              f"{_ENVS}.object_swap_expert:ObjectSwapV1Expert", "mujoco"),
     TaskSpec("TFP/CountingPickPlace-v1", f"{_ENVS}.counting_pick_place:CountingPickPlaceV1Env", 450, "delta",
              f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
+    TaskSpec("TFP/OccludedIntercept-v0", f"{_ENVS}.occluded_intercept:OccludedInterceptEnv", 120, "delta",
+             f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco"),
     TaskSpec("TFP/ShellGameTouch-v0", f"{_ENVS}.shell_game.env:ShellGameTouchEnv", 90, "delta",
              f"{_ENVS}.shell_game.expert:ShellGameExpert", "maniskill"),
 )}

@@ -32,11 +32,12 @@ def test_check_env(env_id, obs_mode, control_mode):
 
 @pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_default_control_mode_is_the_rows_action_kind(env_id):
-    """v0 rows act in joint_pos (their committed entries), v1 rows in ee_delta; the env says
-    which kind its actions are, in every mode."""
+    """Rows whose kind is joint_position (the v0 swap and counting tasks, kept for their
+    committed entries) act in joint_pos, delta rows (v1, OccludedIntercept) in ee_delta; the
+    env says which kind its actions are, in every mode."""
     env = gym.make(env_id)
     u = env.unwrapped
-    assert u.control_mode == ("joint_pos" if env_id.endswith("-v0") else "ee_delta")
+    assert u.control_mode == ("joint_pos" if task_spec(env_id).action_kind == "joint_position" else "ee_delta")
     assert u.action_kind == task_spec(env_id).action_kind
     assert env.action_space.shape == ((7,) if u.control_mode == "joint_pos" else (5,))
     env.close()
@@ -52,6 +53,8 @@ def test_observation_keys_and_shapes(env_id, obs_mode):
     env = gym.make(env_id, obs_mode=obs_mode, image_size=(48, 64))
     obs, info = env.reset(seed=3)
     expected = {"state": STATE_KEYS, "rgb": RGB_KEYS, "state+rgb": STATE_KEYS | RGB_KEYS}[obs_mode]
+    if env.unwrapped.observe_tcp:  # the v1 tasks: the TCP pose, and in ee_delta mode its target
+        expected = expected | {"tcp_pose"} | ({"tcp_command"} if env.unwrapped.control_mode == "ee_delta" else set())
     assert set(obs) == expected
     assert obs in env.observation_space
     if "front_rgb" in obs:

@@ -105,6 +105,9 @@ class AgentError(ValueError):
 SCRIPTED_AGENTS: dict[str, str] = {
     "oracle": "tfp_bench.agents.scripted:OracleAgent",
     "random": "tfp_bench.agents.scripted:RandomAgent",
+    "intercept-ref": "tfp_bench.agents.intercept:InterceptReference",
+    "intercept-ref-nodt": "tfp_bench.agents.intercept:InterceptReferenceNoDt",
+    "intercept-memoryless": "tfp_bench.agents.intercept:InterceptMemoryless",
 }
 LEARNED_AGENT = "tfp_bench.agents.learned:LearnedAgent"
 

@@ -20,7 +20,8 @@ class Budget:
         return f"{self.demos} demos, {self.steps} steps"
 
 
-BUDGETS: dict[str, Budget] = {"quick": Budget(100, 6000), "full": Budget(100, 20000), "large": Budget(300, 40000)}
+BUDGETS: dict[str, Budget] = {"quick": Budget(100, 6000), "standard": Budget(200, 10000), "full": Budget(100, 20000),
+                               "large": Budget(300, 40000)}
 BUDGET_HELP = " | ".join(f"{k} ({b.describe()})" for k, b in BUDGETS.items())
 
 

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from tfp_bench.agents.configs import PolicyConfig, config_for
-from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, tokenize
+from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, flatten_state, tokenize
 from tfp_bench.agents.model import MemoryPolicy
 from tfp_bench.checkpoint import save_checkpoint
 from tfp_bench.dataset import load_dataset
@@ -45,7 +45,8 @@ class Demos:
         self.state_keys = [k for k in STATE_KEYS if k in keys]
         self.camera_keys = [k for k in CAMERA_KEYS if k in keys]
         n = data.batch_size[0]
-        self.obs = torch.cat([data.get(k).reshape(n, -1).float() for k in self.state_keys], -1)
+        self.obs = torch.as_tensor(flatten_state({k: data.get(k).numpy() for k in self.state_keys},
+                                                 self.state_keys, batch_dims=1))
         self.images = [data.get(k) for k in self.camera_keys]
         self.vocab = build_vocab(meta["instructions"])
         toks = np.stack([tokenize(t, self.vocab, max_tokens) for t in meta["instructions"]])

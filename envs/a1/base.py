@@ -34,7 +34,7 @@ from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, encode_events, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
-from .ee_control import CONTROL_MODES, EEController, ee_action_space
+from .ee_control import CONTROL_MODES, EEController, ee_action_space, tcp_yaw
 from .scene import HOME_QPOS, build_scene_xml
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["mujoco"].obs_modes
@@ -42,6 +42,8 @@ CAMERAS: tuple[str, ...] = ("front", "wrist")
 N_ARM: int = 6
 ACTION_DIM: int = N_ARM + 1
 PROPRIO_DIM: int = N_ARM + 1
+#: size of the ``tcp_pose`` observation: position (3) and yaw (1)
+TCP_POSE_DIM: int = 4
 
 
 MAX_CONTROL_DT: float = 1.0     # s; the tasks run at 0.05
@@ -155,13 +157,23 @@ class A1TaskEnv(gym.Env):
     a drawn home pose. In both, values outside the
     bounds are clipped to them; an action of the wrong shape or dtype, or with NaN/inf,
     raises ValueError naming the action space. ``action_kind`` is ``joint_position`` or
-    ``delta`` accordingly. The observation is the same in both modes.
+    ``delta`` accordingly. The observation is the same in both modes, except for
+    ``tcp_command`` (``ee_delta`` only).
 
     Observation (dict; ``obs_mode`` is ``state``, ``rgb`` or ``state+rgb``):
         ``proprio`` (7,): arm joint positions (6) and mean finger opening in metres (1).
         Joint velocities are left out on purpose: an arm settling after reset moves at a
         different (tiny) speed than one at rest after finishing, a cue that would tell
         "not started" from "done".
+        ``tcp_pose`` (4,), tasks with ``observe_tcp`` (the v1 ids), every mode: the
+        measured TCP position (3, m, world frame) and its yaw (1, rad, ``tcp_yaw``), as
+        ManiSkill's agents observe ``tcp_pose``. A function of the joints above (their
+        forward kinematics), so it adds no information, only an easier form of it.
+        ``tcp_command`` (4,), the same tasks in ``ee_delta`` mode: the commanded TCP target the
+        actions move (position (3) and yaw (1)), which the arm follows with a lag of a
+        few steps; a delta action moves this, not the measured pose. At rest the two
+        agree (to gravity and IK tolerance), so it carries nothing the arm's pose does
+        not.
         ``objects`` (N_obj, 8), state modes: per visible object position (3), quaternion
         (w, x, y, z) (4) and a visibility flag (1); occluded rows are zero.
         ``fixtures`` (N_fix, 4), state modes: fixture position (3) and yaw (1).
@@ -219,6 +231,8 @@ class A1TaskEnv(gym.Env):
     event_names: tuple[str, ...] = ()
     #: the action interface when ``control_mode`` is None (one of ``CONTROL_MODES``).
     default_control_mode: str = "joint_pos"
+    #: observe ``tcp_pose`` (the v1 tasks; v0's observation stays as its entries saw it).
+    observe_tcp: bool = False
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None,
                  image_size: tuple[int, int] = (128, 128), physics_dt: float = 0.0025,
@@ -245,6 +259,7 @@ class A1TaskEnv(gym.Env):
         self._finger_qadr = np.array([self.model.jnt_qposadr[self._jid(f"finger_{s}_joint")]
                                       for s in ("left", "right")])
         self._pad_geoms = (self._gid("finger_left_pad"), self._gid("finger_right_pad"))
+        self._tcp_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
         self._renderer: mujoco.Renderer | None = None
         self._good_qpos = self.data.qpos.copy()
         self._good_qvel = self.data.qvel.copy()
@@ -350,6 +365,11 @@ class A1TaskEnv(gym.Env):
         """Whether the left and right finger pads touch ``geom`` now."""
         return geom in self._pad_touch[0], geom in self._pad_touch[1]
 
+    def tcp_pose(self) -> np.ndarray:
+        """(4,) float64: the measured TCP position (m, world frame) and yaw (rad)."""
+        pos = self.data.site_xpos[self._tcp_site]
+        return np.append(pos, tcp_yaw(self.data.site_xmat[self._tcp_site].reshape(3, 3)))
+
     def arm_at_home(self) -> bool:
         """Arm within ``home_tolerance`` of home on every joint, gripper open, at rest."""
         err = np.abs(self.arm_qpos - self.home_qpos).max()
@@ -362,6 +382,10 @@ class A1TaskEnv(gym.Env):
         d: dict[str, spaces.Space] = {
             "proprio": spaces.Box(-np.inf, np.inf, shape=(PROPRIO_DIM,), dtype=np.float32),
         }
+        if self.observe_tcp:
+            d["tcp_pose"] = spaces.Box(-np.inf, np.inf, shape=(TCP_POSE_DIM,), dtype=np.float32)
+            if self.ee_controller is not None:
+                d["tcp_command"] = spaces.Box(-np.inf, np.inf, shape=(TCP_POSE_DIM,), dtype=np.float32)
         if self.obs_mode in ("state", "state+rgb"):
             d["objects"] = spaces.Box(-np.inf, np.inf, shape=(self.n_objects, 8), dtype=np.float32)
             d["fixtures"] = spaces.Box(-np.inf, np.inf, shape=(self.n_fixtures, 4), dtype=np.float32)
@@ -453,6 +477,11 @@ class A1TaskEnv(gym.Env):
         obs: dict[str, Any] = {
             "proprio": np.concatenate([self.arm_qpos, [self.finger_opening]]).astype(np.float32),
         }
+        if self.observe_tcp:
+            obs["tcp_pose"] = self.tcp_pose().astype(np.float32)
+            if self.ee_controller is not None:
+                pos, yaw = self.ee_controller.target
+                obs["tcp_command"] = np.append(pos, yaw).astype(np.float32)
         if self.obs_mode in ("state", "state+rgb"):
             obs["objects"] = self._object_rows().astype(np.float32)
             obs["fixtures"] = self._fixture_rows().astype(np.float32)
