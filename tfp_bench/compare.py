@@ -2,8 +2,10 @@
 95% interval, the Wald interval of the difference to the baseline (the paper's
 statistic), the paired view where both ran the same seeds (seeds only this agent solved /
 only the baseline solved, exact McNemar p), failure tags, the mean final stage (how far
-episodes got; "-" for files written before records carried it), mean query interval and
-the checkpoint's hash."""
+episodes got; "-" for files written before records carried it), the query interval's
+mean and within-episode coefficient of variation, and the checkpoint's hash. Files may
+come from several executor schedules: each is compared with the baseline run under its
+own schedule."""
 
 from __future__ import annotations
 
@@ -45,25 +47,35 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
     envs = {d["env"]["id"] for d in docs}
     if len(envs) != 1:
         raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
-    base = [d for d in docs if d["agent"]["name"] == baseline]
-    if len(base) > 1:
-        raise ValueError(f"{len(base)} results files for the baseline {baseline!r}; pass one")
-    lines = [f"| agent | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | paired vs {baseline} | "
-             "failure tags | mean final stage | mean dt (s) | checkpoint sha256 |", "|---|---|---|---|---|---|---|---|---|"]
+    bases: dict[str, dict[str, Any]] = {}
+    for d in docs:
+        if d["agent"]["name"] == baseline:
+            schedule = d["executor"]["schedule"]
+            if schedule in bases:
+                raise ValueError(f"several results files for the baseline {baseline!r} under schedule "
+                                 f"{schedule!r}; pass one per schedule")
+            bases[schedule] = d
+    lines = [f"| agent | schedule | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | "
+             f"paired vs {baseline} | failure tags | mean final stage | dt mean (s) / CV | checkpoint sha256 |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for d in docs:
         s, n = d["summary"]["successes"], d["summary"]["episodes"]
         w = wilson_interval(s, n).as_percent()
-        if base and d is not base[0]:
-            b = base[0]["summary"]
+        base = bases.get(d["executor"]["schedule"])
+        if base is not None and d is not base:
+            b = base["summary"]
             diff = difference_interval(s, n, b["successes"], b["episodes"]).as_percent()
             vs = f"{diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}]"
-            paired = _paired(d, base[0])
+            paired = _paired(d, base)
         else:
             vs = paired = "-"
         tags = Counter(e["failure_tag"] for e in d["episodes"] if not e["success"] and e.get("failure_tag"))
         tag_text = ", ".join(f"{k} {v}" for k, v in tags.most_common()) or "-"
-        dt = sum(e["dt_mean"] for e in d["episodes"]) / max(len(d["episodes"]), 1)
+        k = max(len(d["episodes"]), 1)
+        dt = sum(e["dt_mean"] for e in d["episodes"]) / k
+        cv = sum(e.get("dt_cv", 0.0) for e in d["episodes"]) / k
         sha = d["agent"].get("checkpoint_sha256") or "-"
-        lines.append(f"| {d['agent']['name']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | {vs} | {paired} | {tag_text} | "
-                     f"{_mean_stage(d)} | {dt:.3f} | {'`' + sha[:12] + '`' if sha != '-' else '-'} |")
+        lines.append(f"| {d['agent']['name']} | {d['executor']['schedule']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | "
+                     f"{vs} | {paired} | {tag_text} | {_mean_stage(d)} | {dt:.3f} / {cv:.2f} | "
+                     f"{'`' + sha[:12] + '`' if sha != '-' else '-'} |")
     return "\n".join(lines)
