@@ -23,14 +23,15 @@ SHA = "1c53506d7a29515090d4ba38419eae982bd8e46b7903dabb5774b8f0a03e799d"
 
 
 def make_doc(successes: int = 80, n: int = 100, agent: str = "gru", privileged: bool = False,
-             code: dict | None = None) -> dict:
+             code: dict | None = None, schedule: str = "adaptive") -> dict:
     seeds = eval_seeds(n)
     eps = [{"seed": s, "success": i < successes, "steps": 450, "queries": 48, "dt_mean": 0.47,
             "dt_std": 0.08, "dt_cv": 0.17, "failure_tag": None if i < successes else "Repeat"}
            for i, s in enumerate(seeds)]
     return build_results(env_id="TFP/ObjectSwap-v0", max_episode_steps=450, track="state", agent_name=agent,
                          agent_config={"memory": agent, "d_h": 256}, checkpoint=None, privileged=privileged,
-                         executor_params=ExecutorConfig().to_dict(), control_dt=0.05, seeds=seeds, episodes=eps,
+                         executor_params=ExecutorConfig(schedule=schedule).to_dict(), control_dt=0.05, seeds=seeds,
+                         episodes=eps,
                          code=dict(code or CLEAN))
 
 
@@ -64,6 +65,16 @@ def test_good_file_is_accepted_and_rendered(tmp_path):
     assert md.index("| gru |") < md.index("*TFP (reported")  # measured rows first
     html = html_path.read_text()
     assert html.count("<svg") == 1 and "class='rep'" in html and "class='run'" in html
+
+
+def test_rows_are_grouped_by_schedule_protocol_first(tmp_path):
+    lb = tmp_path / "lb"
+    for agent, k, schedule in (("gru", 90, "random"), ("tfp", 40, "adaptive"), ("tfp", 95, "jitter"),
+                               ("gru", 60, "adaptive"), ("tfp", 70, "full")):
+        submit(put(tmp_path, make_doc(k, agent=agent, schedule=schedule)), lb)
+    order = [(r[0], r[4], r[1]) for r in table_rows(render_markdown(lb))]
+    assert order == [("gru", "adaptive", "60.0"), ("tfp", "adaptive", "40.0"), ("tfp", "full", "70.0"),
+                     ("gru", "random", "90.0"), ("tfp", "jitter", "95.0")]
 
 
 def test_only_track_folders_are_entries(tmp_path):

@@ -382,8 +382,13 @@ def _reported_rows(root: Path) -> list[dict[str, Any]]:
     return out
 
 
+_SCHEDULE_ORDER = {name: i for i, name in enumerate(("adaptive", "full", "random", "jitter"))}
+
+
 def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """track -> env id -> rows (measured first, best first; then reported)."""
+    """track -> env id -> rows: measured ones grouped by executor schedule (the protocol's
+    ``adaptive`` first, then ``full``, ``random``, ``jitter``), best first in each group;
+    then reported ones."""
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
     verified = load_verified(root)
     for entry in load_entry_files(root):
@@ -393,7 +398,8 @@ def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
         out.setdefault(r.pop("track"), {}).setdefault(r.pop("env_id"), []).append(r)
     for envs in out.values():
         for rows in envs.values():
-            rows.sort(key=lambda r: (r["reported"], -r["rate"]))
+            rows.sort(key=lambda r: (r["reported"], _SCHEDULE_ORDER.get(r["executor"], len(_SCHEDULE_ORDER)),
+                                     -r["rate"]))
     return out
 
 
