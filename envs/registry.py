@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from tfp_bench.executor import DEMO_SCHEDULES
 from tfp_bench.protocol import EXPERT_STREAM, stream
 
 
@@ -57,6 +58,9 @@ class TaskSpec:
         action_kind: one of ``ACTION_KINDS``.
         expert: ``module:Class`` of the scripted expert, built as ``Expert(rng)``.
         simulator: a key of ``SIMULATORS``.
+        demo_schedule: the executor schedule the learned agents' demonstrations are
+            collected under (``tfp_bench.executor.DEMO_SCHEDULES``): ``adaptive``, the
+            protocol's, or ``mixed`` where the intervals' pattern is what the task tests.
     """
 
     id: str
@@ -65,6 +69,7 @@ class TaskSpec:
     action_kind: str
     expert: str
     simulator: str
+    demo_schedule: str = "adaptive"
 
     def __post_init__(self) -> None:
         if not (self.id.startswith("TFP/") and "-v" in self.id):
@@ -76,6 +81,9 @@ class TaskSpec:
             raise ValueError(f"TaskSpec.max_episode_steps must be >= 1, got {self.max_episode_steps}")
         if self.action_kind not in ACTION_KINDS:
             raise ValueError(f"TaskSpec.action_kind: unknown {self.action_kind!r}; valid: {', '.join(ACTION_KINDS)}")
+        if self.demo_schedule not in DEMO_SCHEDULES:
+            raise ValueError(f"TaskSpec.demo_schedule: unknown {self.demo_schedule!r}; valid: "
+                             f"{', '.join(DEMO_SCHEDULES)}")
         if self.simulator not in SIMULATORS:
             raise ValueError(f"TaskSpec.simulator: unknown {self.simulator!r}; valid: {', '.join(SIMULATORS)}")
 
@@ -99,7 +107,7 @@ TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
     TaskSpec("TFP/CountingPickPlace-v1", f"{_ENVS}.counting_pick_place:CountingPickPlaceV1Env", 450, "delta",
              f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
     TaskSpec("TFP/OccludedIntercept-v0", f"{_ENVS}.occluded_intercept:OccludedInterceptEnv", 120, "delta",
-             f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco"),
+             f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco", demo_schedule="mixed"),
     TaskSpec("TFP/ShellGameTouch-v0", f"{_ENVS}.shell_game.env:ShellGameTouchEnv", 90, "delta",
              f"{_ENVS}.shell_game.expert:ShellGameExpert", "maniskill"),
 )}

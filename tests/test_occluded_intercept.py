@@ -116,3 +116,20 @@ def test_references_refuse_other_tasks_and_replay_a_seed():
     seeds = [8_300_000, 8_300_000]
     _, records = _rate("intercept-memoryless", "random", seeds)
     assert records[0] == records[1]
+
+
+def test_its_demos_are_collected_under_every_schedule_in_turn(tmp_path):
+    from tfp_bench.dataset import collect, load_dataset
+    from tfp_bench.envs import task_spec
+    from tfp_bench.executor import demo_schedules
+
+    assert task_spec(ENV_ID).demo_schedule == "mixed"
+    meta = collect(ENV_ID, 4, tmp_path / "demos", executor=ExecutorConfig(),
+                   schedules=demo_schedules(task_spec(ENV_ID).demo_schedule))
+    assert meta["schedules"] == ["full", "adaptive", "random", "jitter"] and meta["expert_success"] == 4
+    data, _ = load_dataset(tmp_path / "demos")
+    ep, dt, init = data.get("episode").numpy(), data.get("dt").numpy().reshape(-1), data.get("is_init").numpy().reshape(-1)
+    full, rand = dt[(ep == 0) & ~init], dt[(ep == 2) & ~init]
+    assert np.allclose(full, 0.5) and rand.std() > 0.05  # episode 0 under full, episode 2 under random
+    with pytest.raises(ValueError, match="unknown demo schedule 'sometimes'; valid: full, adaptive, random, jitter, mixed"):
+        demo_schedules("sometimes")

@@ -26,6 +26,7 @@ import hashlib
 import json
 import shutil
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -55,14 +56,20 @@ def dataset_hash(td: TensorDict) -> str:
 
 def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
             executor: ExecutorConfig = ExecutorConfig(),
-            on_episode: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Collect ``episodes`` expert episodes into folder ``out``; returns its meta."""
+            on_episode: Callable[[int, dict[str, Any]], None] | None = None,
+            schedules: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Collect ``episodes`` expert episodes into folder ``out``; returns its meta.
+    ``schedules`` (default: ``executor``'s own): episode i runs under ``schedules[i % len]``
+    with ``executor``'s other settings (``executor.demo_schedules("mixed")`` for a mix)."""
     out = Path(out)
-    session = Session.build(env_id, track, "oracle", executor)
+    schedules = tuple(schedules or (executor.schedule,))
+    sessions = [Session.build(env_id, track, "oracle", replace(executor, schedule=s)) for s in schedules]
+    session = sessions[0]
     obs_keys = [k for k in session.policy.obs_keys if k != "instruction"]
     seeds = train_seeds(episodes)
     parts, instructions, outcomes = [], [], []
     for i, seed in enumerate(seeds):
+        session = sessions[i % len(sessions)]
         record, roll = session.run_episode(seed)
         t = roll.batch_size[0]
         instr = str(session.chunked.unwrapped.instruction)
@@ -82,14 +89,15 @@ def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
         outcomes.append(record)
         if on_episode is not None:
             on_episode(i, record)
-    session.close()
+    for sess in sessions:
+        sess.close()
     data = torch.cat(parts, dim=0)
     tmp = out.with_name(out.name + ".partial")
     if tmp.exists():
         shutil.rmtree(tmp)
     data.memmap_(str(tmp / "data"))
     meta = {
-        "env_id": env_id, "track": track, "executor": executor.to_dict(),
+        "env_id": env_id, "track": track, "executor": executor.to_dict(), "schedules": list(schedules),
         "control_dt": session.chunked.control_dt, "horizon": executor.horizon,
         "seeds": seeds, "episodes": len(seeds), "queries": int(data.batch_size[0]),
         "instructions": instructions, "obs_keys": obs_keys,

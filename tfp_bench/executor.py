@@ -40,6 +40,22 @@ from gymnasium import spaces
 from tfp_bench.protocol import EXECUTOR_STREAM, stream
 
 SCHEDULES: tuple[str, ...] = ("full", "adaptive", "random", "jitter")
+#: schedules demonstrations can be collected under: one of ``SCHEDULES``, or ``mixed``
+#: (episode i of a collection runs under ``SCHEDULES[i % 4]``, so the demos cover every
+#: interval pattern the evaluation schedules produce)
+DEMO_SCHEDULES: tuple[str, ...] = (*SCHEDULES, "mixed")
+
+
+def demo_schedules(schedule: str) -> tuple[str, ...]:
+    """The schedules a collection under ``schedule`` cycles through, episode by episode.
+
+    Example:
+        >>> demo_schedules("adaptive"), demo_schedules("mixed")
+        (('adaptive',), ('full', 'adaptive', 'random', 'jitter'))
+    """
+    if schedule not in DEMO_SCHEDULES:
+        raise ValueError(f"unknown demo schedule {schedule!r}; valid: {', '.join(DEMO_SCHEDULES)}")
+    return SCHEDULES if schedule == "mixed" else (schedule,)
 
 
 @dataclass(frozen=True)

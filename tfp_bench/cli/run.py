@@ -81,12 +81,17 @@ def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
 
 def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) -> dict:
     from tfp_bench.dataset import collect
+    from tfp_bench.executor import demo_schedules
 
-    cfg_exec = _executor(schedule)
+    try:
+        schedules = demo_schedules(schedule)
+    except ValueError as exc:
+        _fail(str(exc))
+    cfg_exec = _executor(schedules[0])
     try:
         with make_progress(console) as prog:
             task = prog.add_task(f"collect {env_id}", total=episodes, status="")
-            meta = collect(env_id, episodes, dest, track, cfg_exec,
+            meta = collect(env_id, episodes, dest, track, cfg_exec, schedules=schedules,
                            on_episode=lambda i, r: prog.update(task, advance=1, status=f"expert ok: {r['success']}"))
     except ValueError as exc:
         _fail(str(exc))
@@ -112,11 +117,15 @@ def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: in
 
 def _train_with_budget(agent: str, env_id: str, track: str, budget: str, out: Path, steps: int = 0,
                        mode: str = TRAIN.mode, seed: int = TRAIN.seed, device: str = "auto") -> Path:
-    """Collect the budget's demos if they are missing, then train ``agent`` into ``out``."""
+    """Collect the budget's demos (under the task's demo schedule) if they are missing, then
+    train ``agent`` into ``out``."""
+    from tfp_bench.envs import task_spec
+
     b = get_budget(budget)
-    data = _dataset_dir(env_id, track, EXEC.schedule, b.demos)
+    schedule = task_spec(env_id).demo_schedule
+    data = _dataset_dir(env_id, track, schedule, b.demos)
     if not (data / "meta.json").exists():
-        _collect(env_id, b.demos, track, EXEC.schedule, data)
+        _collect(env_id, b.demos, track, schedule, data)
     return _train(agent, data, out, steps or b.steps, mode, seed, device)
 
 
@@ -217,7 +226,10 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
 def collect_(env_id: str = EnvOpt,
              episodes: int = typer.Option(get_budget(DEFAULT_BUDGET).demos, min=1,
                                           help=f"training-seed episodes (default: the {DEFAULT_BUDGET} budget's)"),
-             track: str = TrackOpt, schedule: str = SchedOpt,
+             track: str = TrackOpt,
+             schedule: str = typer.Option(EXEC.schedule, "--schedule", help="executor schedule of the demos: "
+                                          "full | adaptive | random | jitter | mixed (episode i under the i-th of "
+                                          "full, adaptive, random, jitter, in turn)"),
              out: str = typer.Option("", help="dataset folder (default data/<env>__<track>__<schedule>__<N>)")) -> None:
     """Collect scripted-expert demonstrations through the executor into a TensorDict memmap."""
     if out:
