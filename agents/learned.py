@@ -26,7 +26,9 @@ class LearnedAgent(Agent):
 
     ``ctx.options``: ``checkpoint`` names the weights; without it they are looked up with
     ``checkpoint.find_checkpoint`` from ``budget`` (default ``quick``), ``train_seed``
-    (default 0) and ``checkpoint_dir`` (default ``checkpoints``). ``noise_scale`` scales the initial flow noise (default 1).
+    (default 0) and ``checkpoint_dir`` (default ``checkpoints``). ``noise_scale`` scales the initial flow noise
+    (default 1: sample the learned chunk distribution; 0: integrate from the noise's mean, one central chunk); a
+    value other than 1 is part of the agent's config (and so of its results' config hash).
     """
 
     memory_kind = "tfp"
@@ -50,7 +52,10 @@ class LearnedAgent(Agent):
         if self.policy.cfg.horizon != ctx.horizon:
             raise ValueError(f"checkpoint {path} predicts chunks of H={self.policy.cfg.horizon}, "
                              f"the executor runs H={ctx.horizon}")
-        self.noise_scale = float(ctx.options.get("noise_scale", 1.0))
+        noise = ctx.options.get("noise_scale", 1.0)
+        if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0.0 <= float(noise) < float("inf"):
+            raise ValueError(f"option noise_scale must be a finite number >= 0, got {noise!r}")
+        self.noise_scale = float(noise)
         self._tokens: dict[str, torch.Tensor] = {}
         self.h = self.policy.initial_state(1)
         self._first = True
@@ -80,8 +85,11 @@ class LearnedAgent(Agent):
         return self.h[0].numpy().copy() if self.h.shape[1] else None
 
     def config(self) -> dict[str, Any]:
-        return {"policy": self.ck["policy_config"], "train": self.ck["train_config"],
-                "dataset_sha256": self.ck["dataset_sha256"]}
+        out = {"policy": self.ck["policy_config"], "train": self.ck["train_config"],
+               "dataset_sha256": self.ck["dataset_sha256"]}
+        if self.noise_scale != 1.0:  # the default stays out, so earlier results keep their hashes
+            out["noise_scale"] = self.noise_scale
+        return out
 
     def checkpoint_path(self) -> str | None:
         return self._path

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -196,3 +197,27 @@ def test_a_new_memory_is_one_class_and_one_row(demos, tmp_path, monkeypatch):
     record, td = s.run_episode(1_000_000)
     s.close()
     assert record["queries"] == td.batch_size[0] and td.get("memory").shape[-1] == TINY["d_h"]
+
+
+def test_the_sampling_noise_scale_is_recorded_checked_and_verified(demos, tmp_path):
+    from tfp_bench.evaluation import EvalConfig, evaluate
+    from tfp_bench.verify import verify
+
+    ck = train(demos, "tfp", tmp_path / "t.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
+    base = Session.build("TFP/ObjectSwap-v0", "state", "tfp", ExecutorConfig(), {"checkpoint": str(ck)})
+    central = Session.build("TFP/ObjectSwap-v0", "state", "tfp", ExecutorConfig(),
+                            {"checkpoint": str(ck), "noise_scale": 0.0})
+    assert "noise_scale" not in base.agent.config()  # the default keeps earlier results' hashes
+    assert central.agent.config()["noise_scale"] == 0.0
+    a, b = central.agent, base.agent
+    for agent in (a, b):
+        agent.reset(3)
+    obs, _ = central.chunked.unwrapped.reset(seed=3)
+    assert not np.allclose(a.act(obs, 0.5, "swap"), b.act(obs, 0.5, "swap"))
+    with pytest.raises(ValueError, match="option noise_scale must be a finite number >= 0, got -1"):
+        Session.build("TFP/ObjectSwap-v0", "state", "tfp", ExecutorConfig(), {"checkpoint": str(ck), "noise_scale": -1})
+    cfg = EvalConfig(env_id="TFP/ObjectSwap-v0", agent="tfp", track="state", episodes=1, executor=ExecutorConfig(),
+                     agent_options={"checkpoint": str(ck), "noise_scale": 0.0})
+    doc = evaluate(cfg, tmp_path / "run")
+    assert doc["agent"]["config"]["noise_scale"] == 0.0
+    assert verify(doc, [doc["episodes"][0]["seed"]], [ck]).ok

@@ -330,8 +330,9 @@ def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path)
 
 # ------------------------------------------------------------------ rows
 def training_label(agent_config: dict[str, Any]) -> str:
-    """How a learned agent was trained, from its results config: optimiser steps, mode and
-    the first 8 hex digits of its dataset's sha256 (``-`` for agents with no training)."""
+    """How a learned agent was trained, from its results config: optimiser steps, mode, the
+    first 8 hex digits of its dataset's sha256 and, when not the default 1, the sampling
+    noise scale it was evaluated with (``-`` for agents with no training)."""
     train = agent_config.get("train") if isinstance(agent_config, dict) else None
     if not isinstance(train, dict) or not is_count(train.get("steps")):
         return "-"
@@ -341,7 +342,11 @@ def training_label(agent_config: dict[str, Any]) -> str:
     if mode != "eatb":
         label += f" ({mode})"
     sha = agent_config.get("dataset_sha256")
-    return label + (f", data {sha[:8]}" if isinstance(sha, str) else "")
+    label += f", data {sha[:8]}" if isinstance(sha, str) else ""
+    noise = agent_config.get("noise_scale")
+    if isinstance(noise, (int, float)) and not isinstance(noise, bool):
+        label += f", noise {noise:g}"
+    return label
 
 
 def _entry_row(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> dict[str, Any]:

@@ -75,13 +75,17 @@ def _is_learned(agent: str) -> bool:
 
 
 def _run_dir(agent: str, env_id: str, track: str, schedule: str, budget: str = DEFAULT_BUDGET,
-             train_seed: int = TRAIN.seed) -> Path:
-    return OUT.run_dir(agent, env_id, track, schedule, f"{budget}__seed{train_seed}" if _is_learned(agent) else None)
+             train_seed: int = TRAIN.seed, noise_scale: float | None = None) -> Path:
+    training = None
+    if _is_learned(agent):
+        training = f"{budget}__seed{train_seed}" + ("" if noise_scale is None else f"__noise{noise_scale:g}")
+    return OUT.run_dir(agent, env_id, track, schedule, training)
 
 
-def _agent_options(agent: str, checkpoint: str, budget: str | None, train_seed: int) -> dict:
-    """What an agent is given to find its weights; a flag the agent has no use for is an
-    error, not silently ignored."""
+def _agent_options(agent: str, checkpoint: str, budget: str | None, train_seed: int,
+                   noise_scale: float | None = None) -> dict:
+    """What an agent is given to find its weights (and, for a learned agent, its sampling
+    noise scale); a flag the agent has no use for is an error, not silently ignored."""
     from tfp_bench.agent import check_agent_class, resolve_agent
 
     try:
@@ -94,10 +98,15 @@ def _agent_options(agent: str, checkpoint: str, budget: str | None, train_seed: 
         if budget is not None or train_seed != TRAIN.seed:
             _fail(f"--budget/--train-seed given, but agent {agent!r} is not a built-in learned agent "
                   "(they name the checkpoint `tfp-bench train` wrote)")
+        if noise_scale is not None:
+            _fail(f"--noise-scale given, but agent {agent!r} is not a built-in learned agent (it scales their "
+                  "flow sampling noise)")
         return {"checkpoint": checkpoint} if checkpoint else {}
+    extra = {} if noise_scale is None else {"noise_scale": float(noise_scale)}
     if checkpoint:
-        return {"checkpoint": checkpoint}
-    return {"budget": budget or DEFAULT_BUDGET, "train_seed": train_seed, "checkpoint_dir": str(OUT.checkpoints)}
+        return {"checkpoint": checkpoint, **extra}
+    return {"budget": budget or DEFAULT_BUDGET, "train_seed": train_seed, "checkpoint_dir": str(OUT.checkpoints),
+            **extra}
 
 
 EnvOpt = typer.Option(DEFAULT_ENV, "--env", help="environment id (see `tfp-bench list`)")
@@ -107,6 +116,9 @@ SchedOpt = typer.Option(EXEC.schedule, "--schedule", help=f"executor schedule: {
 EpisodesOpt = typer.Option(EVAL_EPISODES, min=1, help=f"test episodes (the protocol needs {EVAL_EPISODES})")
 BudgetOpt = typer.Option(None, help=f"training budget of a learned agent (default {DEFAULT_BUDGET}): {BUDGET_HELP}")
 TrainSeedOpt = typer.Option(TRAIN.seed, "--train-seed", help="training seed of a learned agent's checkpoint")
+NoiseOpt = typer.Option(None, "--noise-scale", min=0.0, help="learned agents: scale of the flow sampler's initial "
+                        "noise (default 1, sampling the learned distribution; 0 integrates from its mean: one "
+                        "central chunk); recorded in the results when not 1")
 
 
 

@@ -18,21 +18,22 @@ from tfp_bench.train_config import MODES, TrainConfig
 from . import common
 
 RUN_WORKERS = 2  # `run` is the one-command path: it uses both cores of a laptop-class machine
-from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, SchedOpt, TrackOpt,
-                     TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
+from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, NoiseOpt, SchedOpt,
+                     TrackOpt, TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
                      _run_dir, app, console)
 
 
 def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: ExecutorConfig, workers: int,
-              out: str = "", checkpoint: str = "", budget: str | None = None, train_seed: int = TRAIN.seed):
+              out: str = "", checkpoint: str = "", budget: str | None = None, train_seed: int = TRAIN.seed,
+              noise_scale: float | None = None):
     from tfp_bench.evaluation import evaluate, load_records
 
-    options = _agent_options(agent, checkpoint, budget, train_seed)
+    options = _agent_options(agent, checkpoint, budget, train_seed, noise_scale)
     try:
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
                          executor=executor, workers=workers, agent_options=options)
         out = Path(out) if out else _run_dir(agent, env_id, track, executor.schedule, budget or DEFAULT_BUDGET,
-                                             train_seed)
+                                             train_seed, noise_scale)
         check_writable_dir(out, "--out")
         already = len(load_records(out))
         with make_progress(console) as prog:
@@ -68,11 +69,11 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
                                       help="worker processes"),
           checkpoint: str = typer.Option("", help="weights of a learned agent (default: the checkpoint that "
                                          "`tfp-bench train` wrote for --budget and --train-seed)"),
-          budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt,
+          budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
           out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>...)")) -> None:
     """Evaluate an agent on the protocol's test seeds; resumable; writes results.json."""
     _evaluate(env_id, agent, track, episodes, _executor(schedule, horizon, e_min), workers, out, checkpoint,
-              budget, train_seed)
+              budget, train_seed, noise_scale)
 
 
 def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
@@ -187,7 +188,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         env_id: str = EnvOpt, track: str = TrackOpt,
         episodes: int = EpisodesOpt,
         schedule: str = SchedOpt, workers: int = typer.Option(RUN_WORKERS, min=1, help="worker processes"),
-        budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt,
+        budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
         device: str = DeviceOpt,
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default ./leaderboards)"),
         replace: bool = typer.Option(False, help="replace this agent's existing leaderboard entry"),
@@ -204,7 +205,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         check_obs_mode(env_id, track)
     except ValueError as exc:
         _fail(str(exc))
-    _agent_options(agent, "", budget, train_seed)  # a wrong --agent or --budget fails before training
+    _agent_options(agent, "", budget, train_seed, noise_scale)  # a wrong --agent or --budget fails before training
     if _is_learned(agent):
         budget = _check_training_args(agent, env_id, track, budget, device)
         ck_path = find_checkpoint(agent, env_id, track, budget, train_seed, common.OUT.checkpoints)
@@ -212,7 +213,8 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
             _train_with_budget(agent, env_id, track, budget, ck_path, seed=train_seed, device=device)
             # a run folder left from an earlier checkpoint at this path holds other episodes
             _set_aside(_run_dir(agent, env_id, track, schedule, budget, train_seed))
-    doc, out = _evaluate(env_id, agent, track, episodes, executor, workers, budget=budget, train_seed=train_seed)
+    doc, out = _evaluate(env_id, agent, track, episodes, executor, workers, budget=budget, train_seed=train_seed,
+                         noise_scale=noise_scale)
     try:
         dest = submit(out / "results.json", root, replace=replace, allow_dirty=allow_dirty)
     except SubmissionError as exc:
