@@ -48,7 +48,7 @@ def test_collect(tmp_path):
 
 def test_unknown_budget_is_a_clear_error_before_any_work(tmp_path):
     r = runner.invoke(app, ["train", "--agent", "tfp", "--budget", "huge", "--out", str(tmp_path / "ck.pt")])
-    assert r.exit_code == 2 and "unknown budget 'huge'; valid: quick, full, large" in r.output
+    assert r.exit_code == 2 and "unknown budget 'huge'; valid: quick, standard, full, large" in r.output
     assert not (tmp_path / "ck.pt").exists()
 
 
@@ -69,7 +69,7 @@ def test_budgets_and_checkpoint_names():
     from tfp_bench.checkpoint import default_path
 
     assert get_budget("large").describe() == "300 demos, 40000 steps"
-    with pytest.raises(ValueError, match="unknown budget 'huge'; valid: quick, full, large"):
+    with pytest.raises(ValueError, match="unknown budget 'huge'; valid: quick, standard, full, large"):
         get_budget("huge")
     assert budget_label("large", 40000) == "large" and budget_label("large", 5) == "large-5steps"
     names = {default_path(a, "TFP/ObjectSwap-v0", "state", b, s).name
