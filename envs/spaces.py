@@ -38,6 +38,8 @@ INSTRUCTION_VOCAB: tuple[str, ...] = (
     "put", "one", "two", "three", "blocks", "into", "bin",
     # TFP/ShellGameTouch-v0: "touch the mug that hides the red ball"
     "touch", "mug", "that", "hides", "ball",
+    # TFP/OccludedIntercept-v0: "tap the mark when the puck is under it"
+    "tap", "mark", "when", "puck", "is", "under", "it",
 )
 INSTRUCTION_TOKENS: int = 16   # length of the token form (longest instruction: 8 words)
 PAD_TOKEN: int = 0
