@@ -77,6 +77,21 @@ def test_every_obs_mode_resets_into_its_space_without_counters(env_id, obs_mode)
 
 
 @pytest.mark.parametrize("env_id", task_params())
+def test_the_instruction_has_a_token_form(env_id):
+    """Every task's words are in the shared vocabulary (a new task appends its own)."""
+    from tfp_bench.envs.spaces import decode_instruction
+
+    env = gym.make(env_id, instruction="tokens", **SMALL[task_spec(env_id).simulator])
+    text = gym.make(env_id, **SMALL[task_spec(env_id).simulator])
+    tokens, _ = env.reset(seed=2)
+    words, _ = text.reset(seed=2)
+    assert tokens["instruction"] in env.observation_space["instruction"]
+    assert decode_instruction(tokens["instruction"]) == " ".join(words["instruction"].lower().split())
+    env.close()
+    text.close()
+
+
+@pytest.mark.parametrize("env_id", task_params())
 def test_same_seed_replays_the_same_episode(env_id):
     def episode():
         env = _make(env_id)
