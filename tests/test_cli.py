@@ -21,7 +21,7 @@ def test_list_shows_envs_agents_schedules():
 
 def test_eval_writes_results_and_submit_rejects_short_runs(tmp_path):
     out = tmp_path / "run"
-    r = runner.invoke(app, ["eval", "--agent", "oracle", "--episodes", "2", "--out", str(out)])
+    r = runner.invoke(app, ["eval", "--agent", "oracle", "--env", "TFP/ObjectSwap-v0", "--episodes", "2", "--out", str(out)])
     assert r.exit_code == 0, r.output
     doc = json.loads((out / "results.json").read_text())
     assert doc["summary"]["successes"] == 2
@@ -113,5 +113,18 @@ def test_unknown_env_id_fails_loudly_everywhere(argv, tmp_path, monkeypatch):
 
 
 def test_unknown_track_for_an_env_is_a_clear_error():
-    r = runner.invoke(app, ["eval", "--agent", "oracle", "--track", "depth"])
+    r = runner.invoke(app, ["eval", "--agent", "oracle", "--env", "TFP/ObjectSwap-v0", "--track", "depth"])
     assert r.exit_code == 2 and "unknown track/obs_mode 'depth' for TFP/ObjectSwap-v0" in r.output
+
+
+def test_the_defaults_are_the_newcomer_run():
+    """`tfp-bench run --agent tfp` with no other flag: OccludedIntercept, the standard
+    budget, the adaptive schedule, 100 test episodes (README: what to expect)."""
+    from tfp_bench.budgets import get_budget
+    from tfp_bench.cli.common import DEFAULT_BUDGET, DEFAULT_ENV, EVAL_EPISODES, EXEC
+
+    assert (DEFAULT_ENV, DEFAULT_BUDGET, EXEC.schedule, EVAL_EPISODES) == (
+        "TFP/OccludedIntercept-v0", "standard", "adaptive", 100)
+    assert (get_budget(DEFAULT_BUDGET).demos, get_budget(DEFAULT_BUDGET).steps) == (200, 10000)
+    r = runner.invoke(app, ["run", "--help"])
+    assert "TFP/OccludedIntercept-v0" in r.output

@@ -98,14 +98,14 @@ def test_checkpoints_are_found_by_budget_and_seed(demos, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     quick = default_path("tfp", "TFP/ObjectSwap-v0", "state", "quick", 0)
     train(demos, "tfp", quick, TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
-    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--budget", "large", "--episodes", "1"])
+    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--env", "TFP/ObjectSwap-v0", "--budget", "large", "--episodes", "1"])
     assert r.exit_code == 2, r.output
     flat = " ".join(r.output.split())
     assert "no checkpoint for agent 'tfp' on TFP/ObjectSwap-v0 (state track, budget 'large')" in flat
     assert "TFP_ObjectSwap-v0__state__tfp__large__seed0.pt" in flat and not (tmp_path / "runs").exists()
-    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--train-seed", "3", "--episodes", "1"])
+    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--env", "TFP/ObjectSwap-v0", "--budget", "quick", "--train-seed", "3", "--episodes", "1"])
     assert r.exit_code == 2 and "__seed3.pt" in " ".join(r.output.split())
-    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--episodes", "1"])  # quick, seed 0: found
+    r = CliRunner().invoke(app, ["eval", "--agent", "tfp", "--env", "TFP/ObjectSwap-v0", "--budget", "quick", "--episodes", "1"])  # seed 0: found
     assert r.exit_code == 0, r.output
     doc = json.loads((tmp_path / "runs" / "tfp__TFP_ObjectSwap-v0__state__adaptive__quick__seed0" / "results.json")
                      .read_text())

@@ -22,7 +22,7 @@ def _flat(output: str) -> str:
 def test_outputs_go_under_the_working_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     before = sorted(p.name for p in (REPO / "leaderboards").iterdir())
-    r = runner.invoke(app, ["eval", "--agent", "random", "--episodes", "1"])
+    r = runner.invoke(app, ["eval", "--agent", "random", "--env", "TFP/ObjectSwap-v0", "--episodes", "1"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "runs" / "random__TFP_ObjectSwap-v0__state__adaptive" / "results.json").exists()
     r = runner.invoke(app, ["submit", str(RANDOM_ENTRY)])
@@ -38,7 +38,7 @@ def test_outputs_go_under_the_working_directory(tmp_path, monkeypatch):
 
 def test_one_flag_moves_every_output(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    r = runner.invoke(app, ["--outputs", str(tmp_path / "elsewhere"), "eval", "--agent", "random", "--episodes", "1"])
+    r = runner.invoke(app, ["--outputs", str(tmp_path / "elsewhere"), "eval", "--agent", "random", "--env", "TFP/ObjectSwap-v0", "--episodes", "1"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "elsewhere/runs/random__TFP_ObjectSwap-v0__state__adaptive/results.json").exists()
     assert not (tmp_path / "runs").exists()

@@ -20,13 +20,16 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="tfp-bench: memory-dependent manipulation benchmarks.")
 console = Console()
 
-DEFAULT_ENV = "TFP/ObjectSwap-v0"
+#: what a command runs on when no --env is given: the task where a belief in physical time
+#: is what succeeds under irregular queries, so that `tfp-bench run --agent tfp` on its
+#: defaults shows memory at work in minutes (README: what to expect)
+DEFAULT_ENV = "TFP/OccludedIntercept-v0"
 OUT = Outputs()  # set by the --outputs option of every invocation (see ``outputs.py``)
 # the CLI's defaults are the config dataclasses' defaults (one place for each)
 EXEC = ExecutorConfig()
 TRAIN = TrainConfig()
 EVAL_EPISODES = EvalConfig.__dataclass_fields__["episodes"].default
-DEFAULT_BUDGET = "quick"
+DEFAULT_BUDGET = "standard"
 
 
 @app.callback()
