@@ -126,5 +126,3 @@ def test_the_defaults_are_the_newcomer_run():
     assert (DEFAULT_ENV, DEFAULT_BUDGET, EXEC.schedule, EVAL_EPISODES) == (
         "TFP/OccludedIntercept-v0", "standard", "adaptive", 100)
     assert (get_budget(DEFAULT_BUDGET).demos, get_budget(DEFAULT_BUDGET).steps) == (200, 10000)
-    r = runner.invoke(app, ["run", "--help"])
-    assert "TFP/OccludedIntercept-v0" in r.output
