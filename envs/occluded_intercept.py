@@ -90,6 +90,9 @@ class OccludedInterceptEnv(A1TaskEnv):
     speed set while the puck was visible); the task does not forbid that, it is a
     physical clock too.
 
+    Reset option: ``speed`` (m/s, in [0.05, 0.10]) forces the puck's speed; the other draws
+    are the seed's as without it.
+
     Observation (see ``A1TaskEnv``): ``proprio``, ``tcp_pose``; state modes:
     ``objects`` (1, 8) the puck's position, quaternion and a visibility flag, all zero
     while any part of it is under the cover; ``fixtures`` (2, 4) the cover's entry edge
@@ -113,6 +116,7 @@ class OccludedInterceptEnv(A1TaskEnv):
     default_control_mode = "ee_delta"
     observe_tcp = True
     event_names = ("vanish", "pass", "tap")
+    valid_options = ("speed",)  # force the puck's speed (m/s, inside InterceptTiming.speed)
     timing: InterceptTiming = InterceptTiming()
 
     def _task_assets(self) -> str:
@@ -145,10 +149,18 @@ class OccludedInterceptEnv(A1TaskEnv):
                 f'mass="0.05" contype="0" conaffinity="0" group="2"/></body>')
 
     # ----------------------------------------------------------------- episode
+    def _check_options(self, options: dict[str, Any]) -> None:
+        if "speed" in options:
+            v, (lo, hi) = options["speed"], self.timing.speed
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= float(v) <= hi:
+                raise ValueError(f"option speed must be a number of m/s in [{lo}, {hi}], got {v!r}")
+
     def _init_episode(self, rng: np.random.Generator, options: dict[str, Any]) -> str:
         tm = self.timing
         self.channel_x = CHANNEL_X + float(rng.uniform(-CHANNEL_JITTER, CHANNEL_JITTER))
-        self.puck_speed = float(rng.uniform(*tm.speed))
+        self.puck_speed = float(rng.uniform(*tm.speed))  # drawn even when forced: later draws stay put
+        if "speed" in options:
+            self.puck_speed = float(options["speed"])
         visible_time = float(rng.uniform(*tm.visible_time))
         spot_distance = float(rng.uniform(*tm.spot_distance))
         self.mark_pos = np.array([self.channel_x, COVER_Y0 + spot_distance, COVER_HEIGHT])

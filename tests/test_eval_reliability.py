@@ -210,7 +210,7 @@ def test_the_cli_names_the_failing_seed_in_one_error_line(tmp_path, monkeypatch)
 
     bad = eval_seeds(2)[1]
     monkeypatch.setenv(FAIL_SEED_ENV, str(bad))
-    r = CliRunner().invoke(app, ["eval", "--agent", FAILING, "--episodes", "2", "--workers", "1",
+    r = CliRunner().invoke(app, ["eval", "--agent", FAILING, "--env", ENV, "--episodes", "2", "--workers", "1",
                                  "--out", str(tmp_path / "run")])
     text = " ".join(r.output.split())  # the console wraps long lines
     assert r.exit_code == 2, r.output

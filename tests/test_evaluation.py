@@ -66,7 +66,9 @@ def test_resume_after_kill_neither_loses_nor_repeats(tmp_path):
 def test_unknown_names_list_the_valid_ones():
     with pytest.raises(ValueError, match=r"unknown env id 'TFP/Nope-v0'; valid ids"):
         Session.build("TFP/Nope-v0", "state", "random", ExecutorConfig())
-    with pytest.raises(ValueError, match=r"unknown agent .nope.; valid agents: fixed-decay, gru, oracle, random, reactive, s4d, s4d-dt, tfp, tfp-no-dt"):
+    with pytest.raises(ValueError, match=r"unknown agent .nope.; valid agents: fixed-decay, gru, intercept-memoryless, "
+                                         r"intercept-ref, intercept-ref-nodt, oracle, random, reactive, s4d, s4d-dt, "
+                                         r"tfp, tfp-no-dt"):
         Session.build("TFP/ObjectSwap-v0", "state", "nope", ExecutorConfig())
     with pytest.raises(ValueError, match=r"unknown track/obs_mode 'depth'"):
         Session.build("TFP/ObjectSwap-v0", "depth", "random", ExecutorConfig())

@@ -133,3 +133,16 @@ def test_its_demos_are_collected_under_every_schedule_in_turn(tmp_path):
     assert np.allclose(full, 0.5) and rand.std() > 0.05  # episode 0 under full, episode 2 under random
     with pytest.raises(ValueError, match="unknown demo schedule 'sometimes'; valid: full, adaptive, random, jitter, mixed"):
         demo_schedules("sometimes")
+
+
+def test_the_speed_option_forces_the_speed_and_keeps_the_other_draws():
+    env = gym.make(ENV_ID)
+    _, free = env.reset(seed=8_400_000)
+    mark = env.unwrapped.mark_pos.copy()
+    _, forced = env.reset(seed=8_400_000, options={"speed": 0.09})
+    assert forced["puck_speed"] == 0.09 and free["puck_speed"] != 0.09
+    np.testing.assert_array_equal(env.unwrapped.mark_pos, mark)
+    for bad in (0.2, True, "0.07"):
+        with pytest.raises(ValueError, match=r"option speed must be a number of m/s in \[0.05, 0.1\], got "):
+            env.reset(seed=0, options={"speed": bad})
+    env.close()
