@@ -13,9 +13,10 @@ from .occluded_intercept import OccludedInterceptEnv
 TAP_HOVER = 0.03
 TAP_DEPTH = 0.005
 #: control steps from the start of the tap's descent to the first contact (measured with
-#: the default arm and servo gains: the target reaches the roof in two steps, the fingers
-#: a few steps later)
+#: the default arm and servo gains: in ``ee_delta`` mode the target reaches the roof in two
+#: steps and the fingers a few steps later; joint targets are followed faster)
 TAP_LEAD_STEPS = 5
+TAP_LEAD_STEPS_JOINT = 2
 
 
 def tap_descent(env: OccludedInterceptEnv) -> np.ndarray:
@@ -38,7 +39,8 @@ class OccludedInterceptExpert(A1Expert):
         yield self.move(tap_hover(env), 0.0)
         # the next segment starts after the actions still queued
         start = env._elapsed + len(self._queue)
-        due = int(round(env.pass_time / env.config.control_dt)) - TAP_LEAD_STEPS
+        lead = TAP_LEAD_STEPS if env.control_mode == "ee_delta" else TAP_LEAD_STEPS_JOINT
+        due = int(round(env.pass_time / env.config.control_dt)) - lead
         yield [self._action()] * max(0, due - start)
         yield self.move(tap_descent(env), 0.0, speed=10.0)
         yield self.move(tap_hover(env), 0.0, speed=0.2)
