@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from tfp_bench.agent import Agent, AgentContext
+from tfp_bench.envs.a1.ee_control import EEControlConfig
 from tfp_bench.envs.occluded_intercept_expert import TAP_DEPTH, TAP_HOVER, TAP_LEAD_STEPS
 from tfp_bench.protocol import RANDOM_AGENT_STREAM, stream
 
@@ -36,8 +37,8 @@ TAPPED_BELOW = 0.02
 #: fraction of the remaining distance to the hover point moved per control step (a
 #: smooth approach that does not overshoot onto the cover); a tap moves at full speed
 APPROACH_GAIN = 0.25
-#: metres per unit of an ``ee_delta`` position action (``EEControlConfig.pos_step``)
-POS_STEP = 0.02
+#: metres per unit of an ``ee_delta`` position action
+POS_STEP = EEControlConfig().pos_step
 
 
 def _check_context(ctx: AgentContext, name: str) -> None:

@@ -19,6 +19,7 @@ COVER_HALF_X = 0.05         # m, half-width across the channel
 COVER_HEIGHT = 0.05         # m, roof top above the table
 COVER_WALL = 0.004          # m, wall and roof thickness
 SPOT_HALF = 0.025           # m, half-side of the square mark on the roof
+PUCK_MODEL_Y = -0.3         # m, the puck body's y in the model; its slide joint offsets it
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,7 @@ class OccludedInterceptEnv(A1TaskEnv):
                 f'<body name="mark" mocap="true" pos="{CHANNEL_X} 0 {h + 0.0005}">'
                 f'<geom name="mark_geom" type="box" size="{SPOT_HALF} {SPOT_HALF} 0.0005" material="mark" '
                 f'class="fixture"/></body>'
-                f'<body name="puck" pos="{CHANNEL_X} -0.3 {PUCK_HALF_HEIGHT + 0.001}">'
+                f'<body name="puck" pos="{CHANNEL_X} {PUCK_MODEL_Y} {PUCK_HALF_HEIGHT + 0.001}">'
                 f'<joint name="puck_slide" type="slide" axis="0 1 0" damping="0" frictionloss="0" armature="0"/>'
                 f'<geom name="puck_geom" type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" material="puck" '
                 f'mass="0.05" contype="0" conaffinity="0" group="2"/></body>')
@@ -173,8 +174,7 @@ class OccludedInterceptEnv(A1TaskEnv):
         settle = self.config.settle_steps * self.config.control_dt
         jnt = self.model.joint("puck_slide")
         self._puck_qadr, self._puck_vadr = int(jnt.qposadr[0]), int(jnt.dofadr[0])
-        self._puck_y0 = -0.3  # the body's y in the model; the slide joint offsets it
-        self.data.qpos[self._puck_qadr] = start_y - self.puck_speed * settle - self._puck_y0
+        self.data.qpos[self._puck_qadr] = start_y - self.puck_speed * settle - PUCK_MODEL_Y
         self.data.qvel[self._puck_vadr] = self.puck_speed
         self.pass_time = visible_time + tm.hidden_time(self.puck_speed, spot_distance)
         self.vanish_time = visible_time

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from tfp_bench.envs import TRACKS
+from tfp_bench.executor import SCHEDULES
 from tfp_bench.io import write_json_atomic, write_text_atomic
 from tfp_bench.validation import (MAX_FILE_BYTES, PROTOCOL_EPISODES, is_count, is_iso_time, matches, or_null,
                                   privileged_of, show, validate_results)
@@ -387,7 +388,7 @@ def _reported_rows(root: Path) -> list[dict[str, Any]]:
     return out
 
 
-_SCHEDULE_ORDER = {name: i for i, name in enumerate(("adaptive", "full", "random", "jitter"))}
+_SCHEDULE_ORDER = {name: i for i, name in enumerate(sorted(SCHEDULES, key=lambda s: s != "adaptive"))}
 
 
 def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:

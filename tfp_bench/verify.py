@@ -89,7 +89,8 @@ def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Pa
     elif cls.uses_checkpoint:
         raise VerificationError(f"agent {name!r} loads a checkpoint, but the file records none "
                                 "(a file from another agent relabelled?)")
-    noise = (doc["agent"].get("config") or {}).get("noise_scale") if isinstance(doc["agent"].get("config"), dict) else None
+    config = doc["agent"].get("config")
+    noise = config.get("noise_scale") if isinstance(config, dict) else None
     if noise is not None:  # a learned agent evaluated with a non-default sampling noise
         options["noise_scale"] = noise
     by_seed = {int(e["seed"]): e for e in doc["episodes"]}
