@@ -45,6 +45,9 @@ def test_a_genuine_entry_verifies_and_is_marked(tmp_path, monkeypatch):
     marks = json.loads((tmp_path / "leaderboards/verified.json").read_text())["entries"]
     mark = marks["state/TFP_ObjectSwap-v0/" + RANDOM_ENTRY.name]
     assert mark["episodes"] == 2 and mark["seeds"] == draw_seeds(list(range(1_000_000, 1_000_100)), 2, 3)
+    # the rendered tables carry the new mark at once (they are checked against the entries)
+    board = (tmp_path / "leaderboards/LEADERBOARD.md").read_text()
+    assert f"verified {mark['verified']}" in board
 
 
 def test_a_relabelled_file_is_caught(tmp_path):

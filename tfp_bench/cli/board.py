@@ -100,7 +100,7 @@ def _record_verified(path: Path, root: Path, report) -> None:
     """Mark the entry verified when ``path`` is an entry of the leaderboard at ``root``."""
     import datetime as _dt
 
-    from tfp_bench.leaderboard import entry_paths, record_verified
+    from tfp_bench.leaderboard import entry_paths, record_verified, render
     from tfp_bench.results import file_sha256
 
     if not root.is_dir() or path.resolve() not in {p.resolve() for p in entry_paths(root)}:
@@ -109,4 +109,5 @@ def _record_verified(path: Path, root: Path, report) -> None:
     record_verified(root, rel, {"file_sha256": file_sha256(path), "seeds": report.seeds,
                                 "episodes": len(report.seeds), "commit": report.commit.get("git_commit"),
                                 "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()})
-    console.print(f"marked verified in {root / 'verified.json'}")
+    md_path, html_path = render(root)
+    console.print(f"marked verified in {root / 'verified.json'}; rendered {md_path} and {html_path}")
