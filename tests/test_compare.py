@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tfp_bench.compare import comparison_table, load_results
+from tfp_bench.compare import comparison_table, load_results, pooled_table
 
 
 def _doc(agent, successes, n=100, env="TFP/ShellGameTouch-v0", tag="Target", schedule="adaptive"):
@@ -82,3 +82,30 @@ def test_errors_name_the_problem(tmp_path):
         load_results([partial])
     entry = Path(__file__).resolve().parents[1] / "leaderboards/state/TFP_ObjectSwap-v0/random__adaptive__44136fa3.json"
     assert load_results([entry])[0]["agent"]["name"] == "random"
+
+
+def _seeded(agent, successes, seed, schedule="jitter"):
+    d = _doc(agent, successes, schedule=schedule)
+    d["agent"]["config"] = {"train": {"steps": 10000, "seed": seed}}
+    return d
+
+
+def test_pooled_rows_sum_training_seeds_and_say_when_intervals_are_apart():
+    docs = [_seeded("tfp", 70, 1), _seeded("tfp", 60, 0), _seeded("tfp", 80, 2),
+            _seeded("tfp-no-dt", 40, 0), _seeded("tfp-no-dt", 50, 1), _seeded("tfp-no-dt", 45, 2),
+            _seeded("gru", 52, 0), _seeded("tfp", 30, 0, schedule="full"), _seeded("tfp-no-dt", 31, 0, schedule="full")]
+    table = pooled_table(docs, baseline="tfp-no-dt").splitlines()
+    # 210/300 against 135/300: Wilson [64.6, 74.9] above [39.5, 50.7]; seeds listed in order
+    assert table[2] == "| tfp | jitter | 0, 1, 2 | 60, 70, 80 | 210/300 | [64.6, 74.9] | +25.0 [+17.3, +32.7] | above |"
+    assert table[3].startswith("| tfp-no-dt | jitter | 0, 1, 2 | 40, 50, 45 | 135/300 | [39.5, 50.7] | - | - |")
+    assert table[4].endswith("| 52/100 | [42.3, 61.5] | +7.0 [-4.3, +18.3] | overlap |")
+    assert table[5].endswith("| 30/100 | [21.9, 39.6] | -1.0 [-13.8, +11.8] | overlap |")  # its own schedule's baseline
+    assert pooled_table([_doc("oracle", 99), _doc("reactive", 40)]).splitlines()[2].startswith(
+        "| oracle | adaptive | - | 99 | 99/100 | [94.6, 99.8] | +59.0 ")
+
+
+def test_pooled_rows_refuse_a_repeated_training_seed():
+    with pytest.raises(ValueError, match="'tfp' under 'jitter': several results files with training seed 1"):
+        pooled_table([_seeded("tfp", 70, 1), _seeded("tfp", 71, 1)])
+    with pytest.raises(ValueError, match="different envs"):
+        pooled_table([_doc("tfp", 9), _doc("reactive", 4, env="TFP/ObjectSwap-v0")])

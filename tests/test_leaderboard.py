@@ -93,6 +93,10 @@ def test_training_label_tells_budgets_apart(tmp_path):
 
     assert training_label({"train": {"steps": 40000, "mode": "eatb"}, "dataset_sha256": SHA}) == "40k steps, data 1c53506d"
     assert training_label({"train": {"steps": 6500, "mode": "shuffled"}}) == "6500 steps (shuffled)"
+    # training seeds of one recipe are told apart
+    assert training_label({"train": {"steps": 10000, "mode": "eatb", "seed": 2}, "dataset_sha256": SHA}) \
+        == "10k steps, seed 2, data 1c53506d"
+    assert training_label({"train": {"steps": 10000, "seed": "x"}}) == "10k steps"
     assert training_label({"memory": "gru"}) == "-"
     assert training_label({"train": {"steps": "abc"}}) == "-"  # never raises on a bad config
     root = tmp_path / "lb"

@@ -5,7 +5,12 @@ only the baseline solved, exact McNemar p), failure tags, the mean final stage (
 episodes got; "-" for files written before records carried it), the query interval's
 mean and within-episode coefficient of variation, and the checkpoint's hash. Files may
 come from several executor schedules: each is compared with the baseline run under its
-own schedule."""
+own schedule.
+
+``pooled_table`` pools the files of one agent and schedule over their training seeds
+(each checkpoint evaluated on the same test seeds): the per-seed rates, the pooled rate
+with its Wilson interval, the difference to the pooled baseline, and whether the two
+intervals are apart."""
 
 from __future__ import annotations
 
@@ -78,4 +83,68 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
         lines.append(f"| {d['agent']['name']} | {d['executor']['schedule']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | "
                      f"{vs} | {paired} | {tag_text} | {_mean_stage(d)} | {dt:.3f} / {cv:.2f} | "
                      f"{'`' + sha[:12] + '`' if sha != '-' else '-'} |")
+    return "\n".join(lines)
+
+
+def training_seed(doc: dict[str, Any]) -> int | None:
+    """The training seed a results file's checkpoint was trained with (None: no training)."""
+    config = doc["agent"].get("config")
+    train = config.get("train") if isinstance(config, dict) else None
+    seed = train.get("seed") if isinstance(train, dict) else None
+    return seed if isinstance(seed, int) and not isinstance(seed, bool) else None
+
+
+def _pool(docs: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """(agent, schedule) -> its files sorted by training seed, groups in first-seen order;
+    ValueError when two files of a group share a training seed."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for d in docs:
+        groups.setdefault((d["agent"]["name"], d["executor"]["schedule"]), []).append(d)
+    for (agent, schedule), group in groups.items():
+        seeds = [training_seed(d) for d in group]
+        dup = sorted({str(s) for s in seeds if seeds.count(s) > 1})
+        if dup:
+            raise ValueError(f"{agent!r} under {schedule!r}: several results files with training seed "
+                             f"{', '.join(dup)}; pass one file per training seed")
+        group.sort(key=lambda d: (training_seed(d) is None, training_seed(d) or 0))
+    return groups
+
+
+def _apart(w: Any, b: Any) -> str:
+    """"above" / "below" when the two intervals (``stats`` intervals) do not overlap, else "overlap"."""
+    if w.low > b.high:
+        return "above"
+    if w.high < b.low:
+        return "below"
+    return "overlap"
+
+
+def pooled_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
+    """Markdown table, one row per (agent, schedule) pooled over training seeds, in
+    first-seen order; each row is compared with the baseline's pooled row of its schedule."""
+    envs = {d["env"]["id"] for d in docs}
+    if len(envs) != 1:
+        raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
+    groups = _pool(docs)
+    totals = {key: (sum(d["summary"]["successes"] for d in g), sum(d["summary"]["episodes"] for d in g))
+              for key, g in groups.items()}
+    lines = [f"| agent | schedule | training seeds | success per seed (%) | pooled success / n | "
+             f"Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | intervals vs {baseline} |",
+             "|---|---|---|---|---|---|---|---|"]
+    for (agent, schedule), group in groups.items():
+        s, n = totals[(agent, schedule)]
+        interval = wilson_interval(s, n)
+        w = interval.as_percent()
+        base = totals.get((baseline, schedule))
+        if base is not None and agent != baseline:
+            diff = difference_interval(s, n, *base).as_percent()
+            vs = f"{diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}]"
+            apart = _apart(interval, wilson_interval(*base))
+        else:
+            vs = apart = "-"
+        seeds = ", ".join("-" if training_seed(d) is None else str(training_seed(d)) for d in group)
+        rates = ", ".join(f"{100 * d['summary']['successes'] / max(d['summary']['episodes'], 1):.0f}"
+                          for d in group)
+        lines.append(f"| {agent} | {schedule} | {seeds} | {rates} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | "
+                     f"{vs} | {apart} |")
     return "\n".join(lines)

@@ -332,8 +332,9 @@ def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path)
 # ------------------------------------------------------------------ rows
 def training_label(agent_config: dict[str, Any]) -> str:
     """How a learned agent was trained, from its results config: optimiser steps, mode, the
-    first 8 hex digits of its dataset's sha256 and, when not the default 1, the sampling
-    noise scale it was evaluated with (``-`` for agents with no training)."""
+    training seed (when recorded), the first 8 hex digits of its dataset's sha256 and, when
+    not the default 1, the sampling noise scale it was evaluated with (``-`` for agents
+    with no training)."""
     train = agent_config.get("train") if isinstance(agent_config, dict) else None
     if not isinstance(train, dict) or not is_count(train.get("steps")):
         return "-"
@@ -342,6 +343,8 @@ def training_label(agent_config: dict[str, Any]) -> str:
     mode = train.get("mode", "eatb")
     if mode != "eatb":
         label += f" ({mode})"
+    seed = train.get("seed")
+    label += f", seed {seed}" if is_count(seed) else ""
     sha = agent_config.get("dataset_sha256")
     label += f", data {sha[:8]}" if isinstance(sha, str) else ""
     noise = agent_config.get("noise_scale")

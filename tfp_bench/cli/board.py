@@ -24,12 +24,14 @@ def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default 
 
 @app.command("compare")
 def compare_(results: list[str] = typer.Argument(..., help="results.json files of one env"),
-             baseline: str = typer.Option("reactive", help="agent the differences are taken against")) -> None:
+             baseline: str = typer.Option("reactive", help="agent the differences are taken against"),
+             pool: bool = typer.Option(False, help="one row per agent and schedule, pooled over the files' "
+                                       "training seeds (per-seed rates shown)")) -> None:
     """Print a markdown table: success, Wilson 95% CI, difference to a baseline, failure tags."""
-    from tfp_bench.compare import comparison_table, load_results
+    from tfp_bench.compare import comparison_table, load_results, pooled_table
 
     try:
-        print(comparison_table(load_results(results), baseline))
+        print((pooled_table if pool else comparison_table)(load_results(results), baseline))
     except ValueError as exc:
         _fail(str(exc))
 
