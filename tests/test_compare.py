@@ -109,3 +109,17 @@ def test_pooled_rows_refuse_a_repeated_training_seed():
         pooled_table([_seeded("tfp", 70, 1), _seeded("tfp", 71, 1)])
     with pytest.raises(ValueError, match="different envs"):
         pooled_table([_doc("tfp", 9), _doc("reactive", 4, env="TFP/ObjectSwap-v0")])
+
+
+def test_several_baseline_seeds_pair_each_file_with_its_own_seed():
+    tfp0, tfp1 = _seeded("tfp", 60, 0), _seeded("tfp", 70, 1)
+    base0, base1 = _seeded("tfp-no-dt", 40, 0), _seeded("tfp-no-dt", 50, 1)
+    table = comparison_table([tfp0, tfp1, _seeded("tfp", 80, 2), base0, base1, _doc("oracle", 99, schedule="jitter")],
+                             baseline="tfp-no-dt").splitlines()
+    assert "| tfp | jitter | 60/100 | [50.2, 69.1] | +20.0 " in table[2] and "| 20/0, p=" in table[2]
+    assert "| tfp | jitter | 70/100 | [60.4, 78.1] | +20.0 " in table[3]
+    assert "| tfp | jitter | 80/100 | [71.1, 86.7] | - | - |" in table[4]  # no baseline of seed 2
+    assert "| oracle | jitter | 99/100 | [94.6, 99.8] | - | - |" in table[7]  # two baselines, no seed to match
+    assert "| tfp-no-dt | jitter | 50/100 | [40.4, 59.6] | - | - |" in table[6]  # a baseline is not compared with itself
+    with pytest.raises(ValueError, match="under schedule 'jitter' with training seed 1; pass one per schedule"):
+        comparison_table([tfp0, base1, _seeded("tfp-no-dt", 51, 1)], baseline="tfp-no-dt")

@@ -48,26 +48,35 @@ def _mean_stage(doc: dict[str, Any]) -> str:
 
 
 def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
-    """Markdown table, one row per results file, in the order given."""
+    """Markdown table, one row per results file, in the order given. Each file is compared
+    with the baseline's file of its schedule and, where the baseline has several (one per
+    training seed), with the one of its own training seed ("-" when there is none)."""
     envs = {d["env"]["id"] for d in docs}
     if len(envs) != 1:
         raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
-    bases: dict[str, dict[str, Any]] = {}
+    by_seed: dict[tuple[str, int | None], dict[str, Any]] = {}
     for d in docs:
         if d["agent"]["name"] == baseline:
-            schedule = d["executor"]["schedule"]
-            if schedule in bases:
+            key = (d["executor"]["schedule"], training_seed(d))
+            if key in by_seed:
+                seed = "" if key[1] is None else f" with training seed {key[1]}"
                 raise ValueError(f"several results files for the baseline {baseline!r} under schedule "
-                                 f"{schedule!r}; pass one per schedule")
-            bases[schedule] = d
+                                 f"{key[0]!r}{seed}; pass one per schedule (and training seed)")
+            by_seed[key] = d
+    per_schedule = Counter(schedule for schedule, _ in by_seed)
+    only = {schedule: d for (schedule, _), d in by_seed.items() if per_schedule[schedule] == 1}
+
+    def base_of(d: dict[str, Any]) -> dict[str, Any] | None:
+        schedule = d["executor"]["schedule"]
+        return by_seed.get((schedule, training_seed(d))) or only.get(schedule)
     lines = [f"| agent | schedule | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | "
              f"paired vs {baseline} | failure tags | mean final stage | dt mean (s) / CV | checkpoint sha256 |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for d in docs:
         s, n = d["summary"]["successes"], d["summary"]["episodes"]
         w = wilson_interval(s, n).as_percent()
-        base = bases.get(d["executor"]["schedule"])
-        if base is not None and d is not base:
+        base = base_of(d)
+        if base is not None and d is not base and d["agent"]["name"] != baseline:
             b = base["summary"]
             diff = difference_interval(s, n, b["successes"], b["episodes"]).as_percent()
             vs = f"{diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}]"
