@@ -123,3 +123,9 @@ def test_several_baseline_seeds_pair_each_file_with_its_own_seed():
     assert "| tfp-no-dt | jitter | 50/100 | [40.4, 59.6] | - | - |" in table[6]  # a baseline is not compared with itself
     with pytest.raises(ValueError, match="under schedule 'jitter' with training seed 1; pass one per schedule"):
         comparison_table([tfp0, base1, _seeded("tfp-no-dt", 51, 1)], baseline="tfp-no-dt")
+
+
+def test_rows_name_their_training_seed():
+    table = comparison_table([_seeded("tfp", 60, 2), _doc("reactive", 40, schedule="jitter")]).splitlines()
+    assert table[0].endswith("| checkpoint sha256 | training seed |")
+    assert table[2].endswith("| `abababababab` | 2 |") and table[3].endswith("| `abababababab` | - |")

@@ -3,9 +3,9 @@
 statistic), the paired view where both ran the same seeds (seeds only this agent solved /
 only the baseline solved, exact McNemar p), failure tags, the mean final stage (how far
 episodes got; "-" for files written before records carried it), the query interval's
-mean and within-episode coefficient of variation, and the checkpoint's hash. Files may
-come from several executor schedules: each is compared with the baseline run under its
-own schedule.
+mean and within-episode coefficient of variation, the checkpoint's hash and its training
+seed. Files may come from several executor schedules: each is compared with the baseline
+run under its own schedule (and training seed, where the baseline has several).
 
 ``pooled_table`` pools the files of one agent and schedule over their training seeds
 (each checkpoint evaluated on the same test seeds): the per-seed rates, the pooled rate
@@ -70,8 +70,9 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
         schedule = d["executor"]["schedule"]
         return by_seed.get((schedule, training_seed(d))) or only.get(schedule)
     lines = [f"| agent | schedule | success / n | Wilson 95% CI (%) | vs {baseline}, pp [95% CI] | "
-             f"paired vs {baseline} | failure tags | mean final stage | dt mean (s) / CV | checkpoint sha256 |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"paired vs {baseline} | failure tags | mean final stage | dt mean (s) / CV | checkpoint sha256 | "
+             f"training seed |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for d in docs:
         s, n = d["summary"]["successes"], d["summary"]["episodes"]
         w = wilson_interval(s, n).as_percent()
@@ -91,7 +92,8 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
         sha = d["agent"].get("checkpoint_sha256") or "-"
         lines.append(f"| {d['agent']['name']} | {d['executor']['schedule']} | {s}/{n} | [{w[1]:.1f}, {w[2]:.1f}] | "
                      f"{vs} | {paired} | {tag_text} | {_mean_stage(d)} | {dt:.3f} / {cv:.2f} | "
-                     f"{'`' + sha[:12] + '`' if sha != '-' else '-'} |")
+                     f"{'`' + sha[:12] + '`' if sha != '-' else '-'} | "
+                     f"{'-' if training_seed(d) is None else training_seed(d)} |")
     return "\n".join(lines)
 
 
