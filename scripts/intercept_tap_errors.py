@@ -19,11 +19,12 @@ import statistics
 import torch
 
 import tfp_bench  # noqa: F401  (registers the envs)
+from tfp_bench.envs.occluded_intercept import InterceptTiming
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.harness import Session
 
 DEV_SEED0 = 7_000_000
-WINDOW_S = 0.2
+WINDOW_S = InterceptTiming().window  # the default task's tap window half-width (s)
 
 
 def main() -> None:

@@ -18,7 +18,8 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from tfp_bench.stats import difference_interval, mcnemar_exact, wilson_interval
+from tfp_bench.stats import Interval, difference_interval, mcnemar_exact, wilson_interval
+from tfp_bench.validation import is_int
 
 
 def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
@@ -47,13 +48,17 @@ def _mean_stage(doc: dict[str, Any]) -> str:
     return f"{sum(stages) / len(stages):.2f}"
 
 
+def _check_one_env(docs: list[dict[str, Any]]) -> None:
+    envs = {d["env"]["id"] for d in docs}
+    if len(envs) != 1:
+        raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
+
+
 def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
     """Markdown table, one row per results file, in the order given. Each file is compared
     with the baseline's file of its schedule and, where the baseline has several (one per
     training seed), with the one of its own training seed ("-" when there is none)."""
-    envs = {d["env"]["id"] for d in docs}
-    if len(envs) != 1:
-        raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
+    _check_one_env(docs)
     by_seed: dict[tuple[str, int | None], dict[str, Any]] = {}
     for d in docs:
         if d["agent"]["name"] == baseline:
@@ -77,7 +82,7 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
         s, n = d["summary"]["successes"], d["summary"]["episodes"]
         w = wilson_interval(s, n).as_percent()
         base = base_of(d)
-        if base is not None and d is not base and d["agent"]["name"] != baseline:
+        if base is not None and d["agent"]["name"] != baseline:
             b = base["summary"]
             diff = difference_interval(s, n, b["successes"], b["episodes"]).as_percent()
             vs = f"{diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}]"
@@ -102,7 +107,7 @@ def training_seed(doc: dict[str, Any]) -> int | None:
     config = doc["agent"].get("config")
     train = config.get("train") if isinstance(config, dict) else None
     seed = train.get("seed") if isinstance(train, dict) else None
-    return seed if isinstance(seed, int) and not isinstance(seed, bool) else None
+    return seed if is_int(seed) else None
 
 
 def _pool(docs: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
@@ -121,8 +126,8 @@ def _pool(docs: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, An
     return groups
 
 
-def _apart(w: Any, b: Any) -> str:
-    """"above" / "below" when the two intervals (``stats`` intervals) do not overlap, else "overlap"."""
+def _apart(w: Interval, b: Interval) -> str:
+    """"above" / "below" when the two intervals do not overlap, else "overlap"."""
     if w.low > b.high:
         return "above"
     if w.high < b.low:
@@ -133,9 +138,7 @@ def _apart(w: Any, b: Any) -> str:
 def pooled_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> str:
     """Markdown table, one row per (agent, schedule) pooled over training seeds, in
     first-seen order; each row is compared with the baseline's pooled row of its schedule."""
-    envs = {d["env"]["id"] for d in docs}
-    if len(envs) != 1:
-        raise ValueError(f"results files are from different envs: {sorted(envs)}; compare one env at a time")
+    _check_one_env(docs)
     groups = _pool(docs)
     totals = {key: (sum(d["summary"]["successes"] for d in g), sum(d["summary"]["episodes"] for d in g))
               for key, g in groups.items()}
