@@ -46,7 +46,7 @@ class ObsEncoder(nn.Module):
 
 
 def _small_cnn(out: int) -> nn.Module:
-    """(B, 3, 128, 128) uint8-scaled images -> (B, out)."""
+    """(B, 3, H, W) uint8-scaled images, any size (pooled to 4 x 4) -> (B, out)."""
     return nn.Sequential(
         nn.Conv2d(3, 16, 5, stride=2, padding=2), nn.SiLU(),
         nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.SiLU(),

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from . import rendering  # noqa: F401  (chooses the headless GL backend before mujoco loads)
 from .registry import (SIMULATORS, TASKS, TRACKS, TaskSpec, check_obs_mode, env_ids, expert_rng, make_expert,
-                       register_all, task_spec)
+                       register_all, task_spec, track_env_kwargs)
 
 register_all()
 
@@ -23,4 +23,4 @@ def check_env_id(env_id: str) -> str:
 
 
 __all__ = ["A1_ENV_IDS", "ENV_IDS", "SIMULATORS", "TASKS", "TRACKS", "TaskSpec", "check_env_id", "check_obs_mode",
-           "env_ids", "expert_rng", "make_expert", "task_spec"]
+           "env_ids", "expert_rng", "make_expert", "task_spec", "track_env_kwargs"]

@@ -25,16 +25,23 @@ class SimulatorSpec:
     Attributes:
         obs_modes: the observation modes (tracks) its envs accept.
         extra: the ``pip install -e '.[extra]'`` that brings it, or None (a core dependency).
+        track_image_size: (height, width) of every camera in the benchmark's ``rgb`` and
+            ``state+rgb`` tracks, passed to its envs as ``image_size``; None keeps the
+            env's own size. It belongs to the track, not the env: ``gym.make`` users
+            keep the env's default, while demonstrations, training and evaluation of a
+            track all see the same pictures.
 
     The simulator's name is also the pytest marker of its tests.
     """
 
     obs_modes: tuple[str, ...]
     extra: str | None = None
+    track_image_size: tuple[int, int] | None = None
 
 
 SIMULATORS: dict[str, SimulatorSpec] = {
-    "mujoco": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb")),
+    # 64 px: a small CNN on two cameras trains in CPU-minutes at this size (the envs render 128 by default)
+    "mujoco": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb"), track_image_size=(64, 64)),
     "maniskill": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb"), extra="maniskill"),
 }
 
@@ -142,6 +149,22 @@ def check_obs_mode(env_id: str, obs_mode: str) -> str:
     if obs_mode not in modes:
         raise ValueError(f"unknown track/obs_mode {obs_mode!r} for {env_id}; valid: {', '.join(modes)}")
     return obs_mode
+
+
+def track_env_kwargs(env_id: str, obs_mode: str) -> dict[str, object]:
+    """The keyword arguments the benchmark's ``obs_mode`` track makes ``env_id`` with,
+    besides ``obs_mode`` itself.
+
+    Example:
+        >>> track_env_kwargs("TFP/ObjectSwap-v1", "rgb")
+        {'image_size': (64, 64)}
+        >>> track_env_kwargs("TFP/ObjectSwap-v1", "state")
+        {}
+    """
+    size = SIMULATORS[task_spec(env_id).simulator].track_image_size
+    if "rgb" not in check_obs_mode(env_id, obs_mode) or size is None:
+        return {}
+    return {"image_size": size}
 
 
 def register_all() -> None:

@@ -221,3 +221,21 @@ def test_the_sampling_noise_scale_is_recorded_checked_and_verified(demos, tmp_pa
     doc = evaluate(cfg, tmp_path / "run")
     assert doc["agent"]["config"]["noise_scale"] == 0.0
     assert verify(doc, [doc["episodes"][0]["seed"]], [ck]).ok
+
+
+def test_the_rgb_track_runs_end_to_end_at_the_track_image_size(tmp_path):
+    """Demonstrations, training and evaluation on the rgb track all see the track's 64 px
+    cameras (not the env's 128 px default), and the policy reads both cameras."""
+    out = collect("TFP/ObjectSwap-v1", 1, tmp_path / "demos", track="rgb")
+    assert {"front_rgb", "wrist_rgb"} <= set(out["obs_keys"]) and "objects" not in out["obs_keys"]
+    ck = train(tmp_path / "demos", "tfp", tmp_path / "tfp.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2,
+                                                                          log_every=1), policy_overrides=TINY)
+    loaded = load_checkpoint(ck, agent="tfp", env_id="TFP/ObjectSwap-v1", track="rgb")
+    assert loaded["camera_keys"] == ["front_rgb", "wrist_rgb"]
+    with pytest.raises(ValueError, match="trained on the 'rgb' track, cannot run on 'state'"):
+        load_checkpoint(ck, track="state")
+    s = Session.build("TFP/ObjectSwap-v1", "rgb", "tfp", ExecutorConfig(), {"checkpoint": str(ck)})
+    rec, td = s.run_episode(3)
+    assert td.get("front_rgb").shape[1:] == (64, 64, 3) and td.get("wrist_rgb").dtype == torch.uint8
+    assert rec["steps"] == 450 and td.get("memory").shape[-1] == 32
+    s.close()

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401  (registers the envs)
-from tfp_bench.envs import ENV_IDS, TASKS, TRACKS, TaskSpec, check_obs_mode, expert_rng, make_expert, task_spec
+from tfp_bench.envs import (ENV_IDS, TASKS, TRACKS, TaskSpec, check_obs_mode, expert_rng, make_expert, task_spec,
+                            track_env_kwargs)
 from tfp_bench.envs.registry import register_all
 
 from .conftest import task_params
@@ -39,6 +40,15 @@ def test_the_table_is_what_gymnasium_registered():
         reg = gym.spec(spec.id)
         assert reg.entry_point == spec.entry_point and reg.max_episode_steps == spec.max_episode_steps
     assert set(TRACKS) == {m for s in TASKS.values() for m in s.obs_modes}
+
+
+def test_the_rgb_tracks_fix_the_camera_size_of_the_a1_tasks_only():
+    for env_id in ("TFP/ObjectSwap-v1", "TFP/CountingPickPlace-v1", "TFP/OccludedIntercept-v0"):
+        assert track_env_kwargs(env_id, "rgb") == track_env_kwargs(env_id, "state+rgb") == {"image_size": (64, 64)}
+        assert track_env_kwargs(env_id, "state") == {}
+    assert track_env_kwargs("TFP/ShellGameTouch-v0", "rgb") == {}  # ManiSkill's cameras keep their size
+    with pytest.raises(ValueError, match=r"unknown track/obs_mode 'depth'"):
+        track_env_kwargs("TFP/ObjectSwap-v1", "depth")
 
 
 def test_unknown_ids_and_bad_rows_fail_loudly():

@@ -24,7 +24,7 @@ from torchrl.envs.libs.gym import default_info_dict_reader
 
 import tfp_bench  # noqa: F401  (registers the envs)
 from tfp_bench.agent import Agent, AgentContext, AgentError, make_agent
-from tfp_bench.envs import check_obs_mode
+from tfp_bench.envs import check_obs_mode, track_env_kwargs
 from tfp_bench.executor import ChunkExecutor, ExecutorConfig, check_chunk, schedule_stats
 
 INFO_SPEC = Composite(
@@ -38,7 +38,7 @@ INFO_SPEC = Composite(
 def make_env(env_id: str, obs_mode: str, executor: ExecutorConfig) -> tuple[TransformedEnv, ChunkExecutor]:
     """The TorchRL env (one step = one query) and the executor wrapper inside it."""
     check_obs_mode(env_id, obs_mode)  # an unknown env id fails here too, listing the valid ones
-    chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode), executor)
+    chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode, **track_env_kwargs(env_id, obs_mode)), executor)
     base = GymWrapper(chunked)
     base.set_info_dict_reader(default_info_dict_reader(list(INFO_SPEC.keys()), spec=INFO_SPEC))
     return TransformedEnv(base, InitTracker()), chunked
