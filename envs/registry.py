@@ -43,6 +43,7 @@ SIMULATORS: dict[str, SimulatorSpec] = {
     # 64 px: a small CNN on two cameras trains in CPU-minutes at this size (the envs render 128 by default)
     "mujoco": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb"), track_image_size=(64, 64)),
     "maniskill": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb"), extra="maniskill"),
+    "libero": SimulatorSpec(obs_modes=("state", "rgb", "state+rgb"), extra="libero"),
 }
 
 #: What an action means to learned agents: ``joint_position`` (absolute joint targets +
@@ -117,6 +118,15 @@ TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
              f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco", demo_schedule="mixed"),
     TaskSpec("TFP/ShellGameTouch-v0", f"{_ENVS}.shell_game.env:ShellGameTouchEnv", 90, "delta",
              f"{_ENVS}.shell_game.expert:ShellGameExpert", "maniskill"),
+    # LIBERO's suites; the step budgets after the 10 wait steps are openpi's and OpenVLA's
+    TaskSpec("TFP/LIBERO-Spatial-v0", f"{_ENVS}.libero.env:LiberoSpatialEnv", 220, "delta",
+             f"{_ENVS}.libero.expert:LiberoExpert", "libero"),
+    TaskSpec("TFP/LIBERO-Object-v0", f"{_ENVS}.libero.env:LiberoObjectEnv", 280, "delta",
+             f"{_ENVS}.libero.expert:LiberoExpert", "libero"),
+    TaskSpec("TFP/LIBERO-Goal-v0", f"{_ENVS}.libero.env:LiberoGoalEnv", 300, "delta",
+             f"{_ENVS}.libero.expert:LiberoExpert", "libero"),
+    TaskSpec("TFP/LIBERO-Long-v0", f"{_ENVS}.libero.env:LiberoLongEnv", 520, "delta",
+             f"{_ENVS}.libero.expert:LiberoExpert", "libero"),
 )}
 
 #: every observation mode of any simulator, in a fixed order (the leaderboard's tracks)

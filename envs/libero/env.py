@@ -1,0 +1,404 @@
+"""LIBERO's task suites as single-env Gymnasium envs with numpy observations.
+
+Each env owns LIBERO's own ``OffScreenRenderEnv`` (robosuite 1.4, LIBERO's BDDL scenes and
+assets, the Panda with its OSC_POSE controller at 20 Hz), built with
+``hard_reset=False`` so a reset re-poses the scene instead of rebuilding it (0.3 s
+instead of about 10 s). One LIBERO env per task, built on first use and kept: an env with
+``task_id=None`` serves the whole suite, the task chosen by the seed. The task's facts are
+in the ``LiberoEnv`` docstring (``tfp-bench describe TFP/LIBERO-Spatial-v0`` prints it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tfp_bench.protocol import TEST_SEED_START, stream
+
+from ..inputs import check_options, check_seed, is_int
+from ..registry import SIMULATORS
+from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
+                      instruction_entry, instruction_entry_space, validate_box_action)
+from .geometry import body_aabb, free_joint
+from .premise import REST_SPEED
+from .suites import (INIT_STATES_PER_TASK, MAX_SETTLE_STEPS, RESEAT, TASKS_PER_SUITE, WAIT_ACTION, WAIT_STEPS,
+                     LiberoTask, libero_modules, max_movable, suite_spec, suite_tasks)
+
+OBS_MODES: tuple[str, ...] = SIMULATORS["libero"].obs_modes
+CAMERAS = {"front_rgb": "agentview", "wrist_rgb": "robot0_eye_in_hand"}
+#: the random stream LIBERO's global-RNG draws (fixture jitter, sampled layouts, robot
+#: start noise) take from the episode seed
+LIBERO_STREAM = 19
+
+
+def episode_of(seed: int, task_id: int | None) -> tuple[int, int | None]:
+    """(task, stored init state or None) of an episode seed.
+
+    The protocol's test seeds (from ``TEST_SEED_START``) run LIBERO's stored init states:
+    the i-th test seed of a suite env (``task_id=None``) is task ``i % 10`` from init state
+    ``(i // 10) % 50``, so the first 100 are every task from init states 0-9 and the first
+    500 the published protocol (10 tasks x 50 init states); of a one-task env, init state
+    ``i % 50``. A training seed (below ``TEST_SEED_START``) never runs a stored init
+    state: LIBERO's placement sampler draws a new layout of the same scene (``None``),
+    task ``seed % 10`` in a suite env, so demonstrations never see a test configuration.
+
+    Example:
+        >>> episode_of(TEST_SEED_START + 23, None), episode_of(TEST_SEED_START + 23, 4), episode_of(7, None)
+        ((3, 2), (4, 23), (7, None))
+    """
+    if seed >= TEST_SEED_START:
+        i = seed - TEST_SEED_START
+        if task_id is None:
+            return i % TASKS_PER_SUITE, (i // TASKS_PER_SUITE) % INIT_STATES_PER_TASK
+        return task_id, i % INIT_STATES_PER_TASK
+    return (seed % TASKS_PER_SUITE if task_id is None else task_id), None
+
+
+@dataclass(frozen=True)
+class LiberoConfig:
+    """Settings of a LIBERO env.
+
+    Attributes:
+        suite: ``spatial``, ``object``, ``goal`` or ``long``.
+        task_id: 0-9, LIBERO's task order; None serves every task of the suite (the seed
+            picks it, see :func:`episode_of`).
+        image_size: (height, width) of each camera in the rgb modes.
+        control_dt: seconds per env step (LIBERO runs at 20 Hz; fixed).
+        fixes: apply the two start fixes for MuJoCo >= 3.4 (see ``LiberoEnv``); False
+            runs LIBERO's plain procedure (10 wait steps), for the premise survey.
+    """
+
+    suite: str
+    task_id: int | None = None
+    image_size: tuple[int, int] = (128, 128)
+    control_dt: float = 0.05
+    fixes: bool = True
+
+    def __post_init__(self) -> None:
+        suite_spec(self.suite)
+        if self.task_id is not None and not (is_int(self.task_id) and 0 <= self.task_id < TASKS_PER_SUITE):
+            raise ValueError(f"task_id must be None or an integer 0-{TASKS_PER_SUITE - 1}, got {self.task_id!r}")
+        size = self.image_size
+        if not (isinstance(size, (tuple, list)) and len(size) == 2
+                and all(is_int(v) and 16 <= v <= 1024 for v in size)):
+            raise ValueError(f"image_size must be (height, width) integers in [16, 1024], got {size!r}")
+        object.__setattr__(self, "image_size", (int(size[0]), int(size[1])))
+        if self.control_dt != 0.05:
+            raise ValueError(f"LIBERO runs at 20 Hz (control_dt 0.05), got control_dt={self.control_dt!r}")
+        if not isinstance(self.fixes, (bool, np.bool_)):
+            raise ValueError(f"fixes must be True or False, got {self.fixes!r}")
+
+
+def _restore_grippers(env: Any) -> None:
+    """Set each gripper's command back to its value in a new env. robosuite keeps the
+    gripper's integrated command (``current_action``, moved by a step per action) on the
+    model object, and a reset without rebuilding the model (``hard_reset=False``) leaves
+    it where the last episode ended, so the next episode's fingers would depend on it."""
+    for robot in env.robots:
+        robot.gripper.current_action = np.zeros(robot.gripper.dof)
+
+
+def _quat_xyzw_to_axis_angle(q: np.ndarray) -> np.ndarray:
+    """(3,) axis-angle of a unit quaternion in robosuite's (x, y, z, w) order (the form
+    openpi and LeRobot feed LIBERO policies)."""
+    w = float(np.clip(q[3], -1.0, 1.0))
+    den = np.sqrt(1.0 - w * w)
+    if den < 1e-8:
+        return np.zeros(3)
+    return np.asarray(q[:3]) * 2.0 * np.arccos(w) / den
+
+
+class LiberoEnv(gym.Env):
+    """A LIBERO suite (LIBERO's code, scenes and stored init states), one task per episode.
+
+    **Task Description:** LIBERO's tabletop tasks with a Panda arm: each task is a BDDL
+    problem (a scene, objects placed in regions, and goal relations such as
+    ``On(bowl, plate)`` or ``Open(drawer)``) with a language instruction, LIBERO's
+    ``task.language`` (the form every published number uses). Spatial: pick one of two
+    identical black bowls, told apart only by where it stands, and place it on the plate.
+    Object: pick a named grocery item and place it in the basket. Goal: one scene, ten
+    different goals. Long (LIBERO-10): two-step tasks in varied scenes. 20 Hz control.
+
+    **Randomizations:** a test seed picks a task and one of its 50 stored init states
+    (:func:`episode_of`); LIBERO also jitters fixture positions on each reset from NumPy's
+    global generator, which this env seeds from the episode seed (stream
+    ``LIBERO_STREAM``) and restores afterwards, so a seed gives one episode and the
+    caller's global generator is untouched. A training seed draws a new layout from
+    LIBERO's placement sampler instead of a stored state. ``reset(options={"init_state":
+    k})`` runs stored init state k (0-49) of the seed's task whatever the seed. After the
+    state is set, 10 no-op steps with the gripper open let dropped objects settle, inside
+    ``reset`` (not counted in the step budget), as in LIBERO's published protocol.
+
+    **Deviations (MuJoCo 3.17, the project's pin):** LIBERO's stored states drop some
+    objects from above their rest poses, and from MuJoCo 3.4 on (its box-box contact fix)
+    two things come out differently from the published benchmark, so reset fixes them
+    (``fixes=False`` turns both off): (1) Spatial task 5's bowl, dropped 11 cm onto the
+    ramekin, bounces off it (the task's premise, "the bowl on the ramekin", fails in 50 of
+    50 init states): it is held still through the wait steps, then set down centred on the
+    settled ramekin 2 mm above it, and 10 more wait steps run (``suites.RESEAT``); (2)
+    where an object still moves faster than 2 cm/s after the wait (Long tasks 0, 1 and 7
+    throw theirs up to a metre), up to 50 more wait steps run until everything is at rest
+    (``info["settle_steps"]``). The premise survey over all 40 tasks x 50 init states
+    (``scripts/libero_premise.py``, output in docs/libero_premise.txt) checks both.
+
+    **Success Conditions:** LIBERO's ``_check_success``: every goal relation of the BDDL
+    problem holds. Success ends the episode (``terminated``); otherwise it is truncated at
+    the suite's step budget (the registration's time limit: Spatial 220, Object 280, Goal
+    300, Long 520 steps after the wait, as openpi's and OpenVLA's evaluators).
+
+    **Memory Requirement:** none by design: LIBERO is the clean reference the memory
+    tasks are compared against (the TFP paper's main table). Long-horizon tasks need the
+    policy to know which of two steps it is in, which the scene mostly shows.
+
+    Observation (``spaces.Dict``; ``instruction`` in every mode, as on every tfp-bench env):
+      - ``proprio`` (8,): end-effector position (3, m, world frame), its orientation as
+        axis-angle (3, rad) and the two finger joint positions (2, m), the 8-D robot state
+        openpi and LeRobot give LIBERO policies.
+      - ``state`` modes: ``objects`` (N, 8) per object then fixture of the task (BDDL
+        order, the table left out): position (3), quaternion (w, x, y, z) (4) and a
+        presence flag (1); N is the suite's largest count, rows past a task's own are zero.
+      - ``rgb`` modes: ``front_rgb`` (LIBERO's ``agentview``) and ``wrist_rgb``
+        (``robot0_eye_in_hand``), (H, W, 3) uint8 turned upright (LIBERO renders them
+        upside down; openpi and OpenVLA turn them the same way), 128 x 128 by default.
+    No step counter or stage is observed.
+
+    Action (7,) in [-1, 1]: LIBERO's OSC_POSE delta end-effector pose (position up to
+    0.05 m and axis-angle rotation up to 0.5 rad per step) and the gripper (-1 open,
+    +1 close). Out-of-bounds actions are clipped; wrong shapes or non-finite values raise.
+
+    Reward: 1.0 on the step that succeeds, else 0.0.
+
+    ``info`` (privileged): ``success``, ``stage`` (how many goal relations hold now),
+    ``failure_tag`` (None on success, else ``Exec``), ``suite``, ``task_id``,
+    ``init_state`` (the stored state's index, -1 for a sampled layout), ``settle_steps`` (the
+    extra wait steps reset ran), ``elapsed_steps``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    SUITE: str = "spatial"
+
+    def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
+                 info: str = "readable", task_id: int | None = None, image_size: tuple[int, int] = (128, 128),
+                 fixes: bool = True, suite: str | None = None) -> None:
+        self.instruction_mode = check_choice("instruction", instruction, ("text", "none"))
+        self.info_mode = check_choice("info", info, INFO_MODES)
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
+        self.config = LiberoConfig(suite=suite or self.SUITE, task_id=task_id, image_size=image_size, fixes=fixes)
+        self.obs_mode, self.render_mode = obs_mode, render_mode
+        self.tasks: tuple[LiberoTask, ...] = suite_tasks(self.config.suite)
+        self.cameras = CAMERAS if "rgb" in obs_mode else {}
+        self.n_objects = max_movable(self.config.suite)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
+        obs: dict[str, spaces.Space] = {"proprio": spaces.Box(-np.inf, np.inf, (8,), np.float32)}
+        if "state" in obs_mode:
+            obs["objects"] = spaces.Box(-np.inf, np.inf, (self.n_objects, 8), np.float32)
+        h, w = self.config.image_size
+        for key in self.cameras:
+            obs[key] = spaces.Box(0, 255, (h, w, 3), np.uint8)
+        entry = instruction_entry_space(self.instruction_mode)
+        if entry is not None:
+            obs["instruction"] = entry
+        self.observation_space = spaces.Dict(obs)
+        self._envs: dict[int, Any] = {}
+        self.task: LiberoTask = self.tasks[task_id or 0]
+        self.init_state: int = -1
+        self.settle_steps = 0
+        self._steps = 0
+
+    # ------------------------------------------------------------------ API
+    @property
+    def instruction(self) -> str:
+        return self.task.language
+
+    @property
+    def sim_env(self):
+        """LIBERO's own env of the current task (privileged: experts and checks read it)."""
+        return self._libero_env(self.task.task_id).env
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Options: ``init_state`` (0-49) runs that stored init state of the seed's task.
+        ``seed`` is None or an integer in [0, 2**32), as on every tfp-bench env."""
+        seed = check_seed(seed)
+        options = check_options(options, type(self).__name__, ("init_state",))
+        k_opt = options.get("init_state")
+        if k_opt is not None and not (is_int(k_opt) and 0 <= k_opt < INIT_STATES_PER_TASK):
+            raise ValueError(f"reset option init_state must be an integer 0-{INIT_STATES_PER_TASK - 1}, got {k_opt!r}")
+        super().reset(seed=seed)
+        if seed is None:
+            seed = int(self.np_random.integers(TEST_SEED_START))
+        task_id, k = episode_of(seed, self.config.task_id)
+        if k_opt is not None:
+            k = int(k_opt)
+        self.task, self.init_state, self._steps = self.tasks[task_id], (-1 if k is None else k), 0
+        env = self._libero_env(task_id)
+        saved = np.random.get_state()
+        try:
+            np.random.seed(int(stream(seed, LIBERO_STREAM).generate_state(1)[0]))
+            _restore_grippers(env.env)
+            raw = env.reset()
+            if k is not None:
+                raw = env.set_init_state(self.task.init_states[k])
+            raw = self._settle(env)
+        finally:
+            np.random.set_state(saved)
+        return self._observation(raw), self._info()
+
+    def step(self, action: Any):
+        act = validate_box_action(action, self.action_space)
+        raw, _, _, _ = self._libero_env(self.task.task_id).step(act)
+        self._steps += 1
+        info = self._info()
+        return self._observation(raw), float(info["success"]), bool(info["success"]), False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        h, w = self.config.image_size
+        return self.sim_env.sim.render(camera_name=CAMERAS["front_rgb"], height=h, width=w)[::-1, ::-1].copy()
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._envs = {}
+
+    # ------------------------------------------------------ privileged state
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), quaternion wxyz (4,)) of one of the task's objects or fixtures."""
+        e = self.sim_env
+        body = e.obj_body_id[name]
+        return np.array(e.sim.data.body_xpos[body]), np.array(e.sim.data.body_xquat[body])
+
+    def eef_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), quaternion xyzw (4,)) of the end effector, robosuite's form."""
+        e = self.sim_env
+        site = e.robots[0].eef_site_id
+        pos = np.array(e.sim.data.site_xpos[site])
+        from robosuite.utils.transform_utils import mat2quat
+
+        return pos, np.asarray(mat2quat(np.array(e.sim.data.site_xmat[site]).reshape(3, 3)))
+
+    def goal_relations(self) -> list[tuple[list[str], bool]]:
+        """Each BDDL goal relation of the current task and whether it holds now."""
+        e = self.sim_env
+        return [(list(g), bool(e._eval_predicate(g))) for g in e.parsed_problem["goal_state"]]
+
+    @property
+    def elapsed_steps(self) -> int:
+        return self._steps
+
+    # -------------------------------------------------------------- helpers
+    def _libero_env(self, task_id: int):
+        env = self._envs.get(task_id)
+        if env is None:
+            lib = libero_modules()
+            h, w = self.config.image_size
+            rgb = bool(self.cameras)
+            spec = suite_spec(self.config.suite)
+            env = lib.OffScreenRenderEnv(
+                bddl_file_name=self.tasks[task_id].bddl_file, hard_reset=False, ignore_done=True,
+                horizon=spec.max_steps + WAIT_STEPS + 1000, use_camera_obs=rgb,
+                has_offscreen_renderer=rgb or self.render_mode is not None,
+                camera_names=list(CAMERAS.values()), camera_heights=h, camera_widths=w)
+            self._envs[task_id] = env
+        return env
+
+    def _settle(self, env) -> dict[str, Any]:
+        """The wait steps after an init state is set, and the two fixes for MuJoCo >= 3.4
+        (see the class docstring); the observation after them."""
+        e = env.env
+        reseat = RESEAT.get((self.config.suite, self.task.task_id), ()) if self.config.fixes else ()
+        held = {upper: e.sim.data.qpos[free_joint(e, upper)[0]:][:7].copy() for upper, _ in reseat}
+        raw = None
+        for _ in range(WAIT_STEPS):
+            for upper, q in held.items():  # the upper object waits, still, while the rest settles
+                qa, va = free_joint(e, upper)
+                e.sim.data.qpos[qa:qa + 7], e.sim.data.qvel[va:va + 6] = q, 0.0
+            if held:
+                e.sim.forward()
+            raw, _, _, _ = env.step(WAIT_ACTION)
+        if reseat:
+            for upper, lower in reseat:  # then it is set down on the lower one, 2 mm above it
+                qa, va = free_joint(e, upper)
+                gap = body_aabb(e, upper)[0][2] - body_aabb(e, lower)[1][2]
+                e.sim.data.qpos[qa:qa + 2] = e.sim.data.body_xpos[e.obj_body_id[lower]][:2]
+                e.sim.data.qpos[qa + 2] -= gap - 0.002
+                e.sim.data.qvel[va:va + 6] = 0.0
+            e.sim.forward()
+            for _ in range(WAIT_STEPS):
+                raw, _, _, _ = env.step(WAIT_ACTION)
+        self.settle_steps = 0
+        while self.config.fixes and self.settle_steps < MAX_SETTLE_STEPS:
+            if max(self._speeds().values(), default=0.0) <= REST_SPEED:
+                break
+            raw, _, _, _ = env.step(WAIT_ACTION)
+            self.settle_steps += 1
+        return raw
+
+    def _speeds(self) -> dict[str, float]:
+        """Each object's and fixture's linear speed (m/s)."""
+        e = self.sim_env
+        return {n: float(np.linalg.norm(e.sim.data.get_body_xvelp(e.sim.model.body_id2name(e.obj_body_id[n]))))
+                for n in self.task.movable()}
+
+    def _observation(self, raw: dict[str, Any]) -> dict[str, Any]:
+        proprio = np.concatenate([raw["robot0_eef_pos"], _quat_xyzw_to_axis_angle(raw["robot0_eef_quat"]),
+                                  raw["robot0_gripper_qpos"]]).astype(np.float32)
+        out: dict[str, Any] = {"proprio": proprio}
+        if "state" in self.obs_mode:
+            rows = np.zeros((self.n_objects, 8), np.float32)
+            for i, name in enumerate(self.task.movable()):
+                pos, quat = self.object_pose(name)
+                rows[i] = np.concatenate([pos, quat, [1.0]])
+            out["objects"] = rows
+        for key, cam in self.cameras.items():
+            out[key] = np.ascontiguousarray(raw[f"{cam}_image"][::-1, ::-1])
+        if self.instruction_mode != "none":
+            out["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
+        return out
+
+    def _info(self) -> dict[str, Any]:
+        relations = self.goal_relations()
+        success = bool(self.sim_env._check_success())
+        tag = None if success else "Exec"
+        info: dict[str, Any] = {"success": success, "stage": sum(ok for _, ok in relations), "failure_tag": tag,
+                                "suite": self.config.suite, "task_id": self.task.task_id,
+                                "init_state": self.init_state, "settle_steps": self.settle_steps,
+                                "elapsed_steps": self._steps}
+        if self.info_mode == "numeric":
+            del info["suite"]
+            info["failure_tag"] = failure_code(tag)
+            check_numeric_info(info, type(self).__name__)
+        return info
+
+
+class LiberoSpatialEnv(LiberoEnv):
+    __doc__ = LiberoEnv.__doc__
+    SUITE = "spatial"
+
+
+class LiberoObjectEnv(LiberoEnv):
+    __doc__ = LiberoEnv.__doc__
+    SUITE = "object"
+
+
+class LiberoGoalEnv(LiberoEnv):
+    __doc__ = LiberoEnv.__doc__
+    SUITE = "goal"
+
+
+class LiberoLongEnv(LiberoEnv):
+    __doc__ = LiberoEnv.__doc__
+    SUITE = "long"
+
+
+__all__ = ["CAMERAS", "INSTRUCTION_MODES", "LIBERO_STREAM", "LiberoConfig", "LiberoEnv", "LiberoGoalEnv",
+           "LiberoLongEnv", "LiberoObjectEnv", "LiberoSpatialEnv", "episode_of"]
