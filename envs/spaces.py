@@ -40,8 +40,15 @@ INSTRUCTION_VOCAB: tuple[str, ...] = (
     "touch", "mug", "that", "hides", "ball",
     # TFP/OccludedIntercept-v0: "tap the mark when the puck is under it"
     "tap", "mark", "when", "puck", "is", "under", "it",
+    # the LIBERO suites (TFP/LIBERO-*-v0): the words of their 40 task instructions
+    "pick", "up", "black", "bowl", "between", "plate", "ramekin", "place", "on", "next", "to", "from",
+    "table", "center", "cookie", "box", "in", "top", "drawer", "of", "wooden", "cabinet", "stove", "alphabet",
+    "soup", "basket", "cream", "cheese", "salad", "dressing", "bbq", "sauce", "ketchup", "tomato", "butter", "milk",
+    "chocolate", "pudding", "orange", "juice", "open", "middle", "wine", "bottle", "inside", "push", "front", "turn",
+    "rack", "both", "moka", "pot", "bottom", "close", "white", "left", "yellow", "right", "book", "back",
+    "compartment", "caddy", "pots", "microwave",
 )
-INSTRUCTION_TOKENS: int = 16   # length of the token form (longest instruction: 8 words)
+INSTRUCTION_TOKENS: int = 24   # length of the token form (longest instruction: LIBERO's, 19 words)
 PAD_TOKEN: int = 0
 
 #: the forms of ``info`` (make kwarg ``info=``): ``readable`` (default) keeps strings,

@@ -2,7 +2,7 @@
 parametrisation over every registered task, with its simulator's marker.
 
 A simulator that cannot run here (ManiSkill without its package or a Vulkan device) makes
-its tests skip with the reason, unless TFP_REQUIRE_MANISKILL=1 (set by .ci/run), under
+its tests skip with the reason, unless TFP_REQUIRE_SIMULATORS=1 (set by .ci/run), under
 which they fail instead.
 """
 
@@ -43,11 +43,11 @@ def simulator_ready(simulator: str) -> tuple[bool, str]:
 
 
 def require_simulator(simulator: str) -> None:
-    """Skip (or, under TFP_REQUIRE_MANISKILL=1, fail) when the simulator cannot run here."""
+    """Skip (or, under TFP_REQUIRE_SIMULATORS=1, fail) when the simulator cannot run here."""
     ready, why = simulator_ready(simulator)
     if not ready:
-        if os.environ.get("TFP_REQUIRE_MANISKILL") == "1":
-            pytest.fail(f"TFP_REQUIRE_MANISKILL=1 but {simulator} cannot run here: {why}")
+        if os.environ.get("TFP_REQUIRE_SIMULATORS") == "1":
+            pytest.fail(f"TFP_REQUIRE_SIMULATORS=1 but {simulator} cannot run here: {why}")
         pytest.skip(f"{simulator} unavailable: {why}")
 
 

@@ -3,7 +3,7 @@ the original's YCB mug is replaced by one generated in code).
 
 ``scripts/setup.sh`` installs ``mikasa-robo-suite`` with the maniskill extra. Skipped with
 a reason where it, mani-skill or a Vulkan device is missing, unless
-TFP_REQUIRE_MANISKILL=1 (set by .ci/run), which turns the skip into a failure.
+TFP_REQUIRE_SIMULATORS=1 (set by .ci/run), which turns the skip into a failure.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ def _crosscheck_ready() -> tuple[bool, str]:
 
 _READY, _WHY = _crosscheck_ready()
 if not _READY:
-    if os.environ.get("TFP_REQUIRE_MANISKILL") == "1":
-        raise RuntimeError(f"TFP_REQUIRE_MANISKILL=1 but the MIKASA cross-check cannot run here: {_WHY}")
+    if os.environ.get("TFP_REQUIRE_SIMULATORS") == "1":
+        raise RuntimeError(f"TFP_REQUIRE_SIMULATORS=1 but the MIKASA cross-check cannot run here: {_WHY}")
     pytest.skip(f"MIKASA cross-check unavailable: {_WHY}", allow_module_level=True)
 
 pytestmark = pytest.mark.slow   # whole episodes on both simulators

@@ -21,7 +21,7 @@ from .conftest import task_params
 SECTIONS = ("Task Description", "Randomizations", "Success Conditions", "Memory Requirement")
 # observation keys that would hand a memory task its answer (the integrity rule)
 FORBIDDEN = ("step", "time", "elapsed", "stage", "count", "oracle", "success", "target")
-SMALL = {"mujoco": {"image_size": (32, 32)}, "maniskill": {}}
+SMALL = {"mujoco": {"image_size": (32, 32)}, "maniskill": {}, "libero": {"image_size": (32, 32)}}
 
 
 def _make(env_id: str, obs_mode: str = "state") -> gym.Env:

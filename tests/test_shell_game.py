@@ -1,7 +1,7 @@
 """TFP/ShellGameTouch-v0 on the real ManiSkill3 simulator (CPU PhysX, SAPIEN on Vulkan).
 
 Skipped with a reason where mani-skill or a Vulkan device is missing, unless
-TFP_REQUIRE_MANISKILL=1 (set by .ci/run), which turns the skip into a failure.
+TFP_REQUIRE_SIMULATORS=1 (set by .ci/run), which turns the skip into a failure.
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ ENV_ID = "TFP/ShellGameTouch-v0"
 _READY, _WHY = simulator_ready("maniskill")
 pytestmark = pytest.mark.maniskill
 if not _READY:
-    if os.environ.get("TFP_REQUIRE_MANISKILL") == "1":
-        raise RuntimeError(f"TFP_REQUIRE_MANISKILL=1 but ManiSkill cannot run here: {_WHY}")
+    if os.environ.get("TFP_REQUIRE_SIMULATORS") == "1":
+        raise RuntimeError(f"TFP_REQUIRE_SIMULATORS=1 but ManiSkill cannot run here: {_WHY}")
     pytest.skip(f"ManiSkill unavailable: {_WHY}", allow_module_level=True)
 
 ZERO = np.array([0.0, 0.0, 0.0, 1.0], dtype=np.float32)

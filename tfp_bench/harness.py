@@ -127,6 +127,9 @@ class Session:
         }
         if "stage" in info:  # privileged progress at the end: how far a failed episode got
             record["stage"] = int(info["stage"])
+        for key in ("task_id", "init_state"):  # which task and stored start (LIBERO's suites)
+            if key in info:
+                record[key] = int(info[key])
         return record, rollout
 
     def close(self) -> None:

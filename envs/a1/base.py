@@ -182,7 +182,7 @@ class A1TaskEnv(gym.Env):
         ``instruction``: the task's language instruction (every mode), in the form the
         ``instruction`` constructor argument picks (``envs/spaces.py``): ``"text"``
         (default) a ``gymnasium.spaces.Text`` string; ``"tokens"`` the same words as
-        int64 ids in a ``Box(0, len(INSTRUCTION_VOCAB), (16,))``, word ``w`` as
+        int64 ids in a ``Box(0, len(INSTRUCTION_VOCAB), (INSTRUCTION_TOKENS,))`` (24), word ``w`` as
         ``INSTRUCTION_VOCAB.index(w) + 1``, padded with 0 (``decode_instruction``
         reverses it), for clients without Text support such as
         ``gymnasium.wrappers.FlattenObservation``; ``"none"`` leaves the entry out.

@@ -186,7 +186,7 @@ class LiberoEnv(gym.Env):
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
                  info: str = "readable", task_id: int | None = None, image_size: tuple[int, int] = (128, 128),
                  fixes: bool = True, suite: str | None = None) -> None:
-        self.instruction_mode = check_choice("instruction", instruction, ("text", "none"))
+        self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
         self.info_mode = check_choice("info", info, INFO_MODES)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
@@ -400,5 +400,5 @@ class LiberoLongEnv(LiberoEnv):
     SUITE = "long"
 
 
-__all__ = ["CAMERAS", "INSTRUCTION_MODES", "LIBERO_STREAM", "LiberoConfig", "LiberoEnv", "LiberoGoalEnv",
+__all__ = ["CAMERAS", "LIBERO_STREAM", "LiberoConfig", "LiberoEnv", "LiberoGoalEnv",
            "LiberoLongEnv", "LiberoObjectEnv", "LiberoSpatialEnv", "episode_of"]

@@ -1,0 +1,245 @@
+"""Scripted expert of the LIBERO suites: pick-and-place from privileged poses with LIBERO's
+OSC delta-pose controller.
+
+It reads the task's first goal relation that does not hold yet, ``On(A, B)`` or
+``In(A, region)``, and moves A there in phases: above the grasp point, down, close, lift,
+over the target, down, open, up; then it goes on to the next unmet relation (Long's
+two-step tasks). The grasp follows from A's bounding box: an object that fits between the
+fingers (<= 7 cm across the closing axis, turned 90 degrees about z when that makes it
+fit) is held at its centre, a wider one (a bowl or a plate) by its rim on the closing
+axis. Relations it cannot act on (``Open``, ``Close``, ``TurnOn``: articulated fixtures)
+make it hold still: Goal and Long tasks that need them are not solved by it.
+
+Closed loop: each action is a proportional step toward the phase's target from the
+measured end-effector pose; phases end when the target is reached (or after a step
+limit). ``predict_chunk`` rolls the same rule forward on a kinematic model of the arm (it
+moves toward the target at the controller's measured speed), so the executor's chunks
+are what the expert would do; each new query re-plans from the measured pose. Seeded
+variation: speeds and pauses drawn per episode from ``rng``.
+
+Signature as every expert: ``LiberoExpert(rng)``, ``reset(env)``, ``act(env)``,
+``predict_chunk(env, H)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .geometry import body_aabb
+
+POS_SCALE = 0.05      # OSC_POSE: metres per unit action (controller output_max)
+ROT_SCALE = 0.5       # radians per unit action
+TRACK_SPEED = 0.012   # metres per step the arm measurably moves at a saturated action
+FINGER_SPAN = 0.07    # widest object the fingers close around at its centre (m)
+FINGERTIP = 0.011     # how far the fingertips reach below the eef site (m)
+
+
+@dataclass(frozen=True)
+class LiberoExpertConfig:
+    """Geometry and timing of the scripted pick-and-place.
+
+    Attributes:
+        approach: height above the grasp point to descend from (m).
+        lift: height of the carry above the highest of start and target (m).
+        grasp_depth: how far below an object's top the fingertips close (m, at most
+            half its height).
+        rim_inset: distance of a rim grasp from the object's edge (m).
+        rim_depth: how far below the rim the fingertips close in a rim grasp (m).
+        place_clearance: gap between the held object's bottom and the target's top
+            when it is let go (m).
+        reach_tol: distance at which a position target counts as reached (m).
+        yaw_tol: orientation error (rad) below which the hand counts as turned to the
+            grasp (the descent waits for it).
+        close_steps, open_steps: gripper steps.
+        gain: proportional gain, action units per metre (saturates at 1).
+        speed_jitter: the gain scaled by U[1 - j, 1 + j] per episode.
+        max_phase_steps: a phase ends after this many steps whatever the error.
+    """
+
+    approach: float = 0.10
+    lift: float = 0.10
+    grasp_depth: float = 0.025
+    rim_inset: float = 0.009
+    rim_depth: float = 0.02
+    place_clearance: float = 0.02
+    reach_tol: float = 0.008
+    yaw_tol: float = 0.05
+    close_steps: int = 12
+    open_steps: int = 10
+    gain: float = 40.0
+    speed_jitter: float = 0.15
+    max_phase_steps: int = 80
+
+
+PHASES = ("above", "descend", "close", "lift", "carry", "lower", "open", "retreat", "done")
+CLOSED = frozenset({"close", "lift", "carry", "lower"})  # phases with the gripper closed
+
+
+@dataclass(frozen=True)
+class _State:
+    """The expert's progress: phase, steps spent in it, and the plan of the move."""
+
+    phase: str = "above"
+    steps: int = 0
+    obj: str | None = None
+    grasp: tuple[float, float, float] = (0.0, 0.0, 0.0)   # eef position to close at
+    place: tuple[float, float, float] = (0.0, 0.0, 0.0)   # eef position to open at
+    carry_z: float = 0.0
+    yaw: float = 0.0                                       # eef yaw target (rad, world z)
+
+
+class LiberoExpert:
+    """Pick-and-place for ``On``/``In`` goal relations (see the module docstring)."""
+
+    def __init__(self, rng: np.random.Generator, config: LiberoExpertConfig = LiberoExpertConfig()) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"LiberoExpert needs a numpy Generator, got {type(rng).__name__}")
+        self.rng, self.config = rng, config
+        self.gain = config.gain
+        self.state = _State()
+        self._start_rot = np.eye(3)
+        self._done: set[tuple[str, ...]] = set()
+
+    # ------------------------------------------------------------------ API
+    def reset(self, env) -> None:
+        env = env.unwrapped
+        c = self.config
+        self.gain = c.gain * float(self.rng.uniform(1 - c.speed_jitter, 1 + c.speed_jitter))
+        self._start_rot = _eef_rot(env)
+        self._done = set()
+        self.state = self._plan(env)
+
+    def act(self, env) -> np.ndarray:
+        env = env.unwrapped
+        pos, rot = _eef_pos(env), _eef_rot(env)
+        action, self.state = self._step(env, self.state, pos, rot)
+        if self.state.phase == "done" and self._next_relation(env) is not None:
+            self.state = self._plan(env)
+        return action
+
+    def predict_chunk(self, env, horizon: int) -> np.ndarray:
+        env = env.unwrapped
+        pos, rot = _eef_pos(env), _eef_rot(env)
+        state, out = self.state, []
+        for _ in range(horizon):
+            action, state = self._step(env, state, pos, rot)
+            out.append(action)
+            pos = pos + np.clip(action[:3], -1, 1) * TRACK_SPEED
+        return np.stack(out)
+
+    # -------------------------------------------------------------- planning
+    def _next_relation(self, env) -> list[str] | None:
+        for rel, ok in env.goal_relations():
+            if not ok and rel[0] in ("on", "in") and tuple(rel) not in self._done:
+                return rel
+        return None
+
+    def _plan(self, env) -> _State:
+        """A new move for the first unmet ``On``/``In`` relation, or ``done``."""
+        rel = self._next_relation(env)
+        if rel is None:
+            return _State(phase="done")
+        self._done.add(tuple(rel))
+        c = self.config
+        e = env.sim_env
+        obj, target = rel[1], rel[2]
+        lo, hi = body_aabb(e, obj)
+        centre = (lo + hi) / 2
+        size = hi - lo
+        base_yaw = _yaw(self._start_rot)
+        # the fingers close along the eef's x axis (world y at LIBERO's start pose)
+        closing = self._start_rot[:, 0]
+        across = abs(closing[0]) * size[0] + abs(closing[1]) * size[1]
+        other = abs(closing[1]) * size[0] + abs(closing[0]) * size[1]
+        grasp = centre.copy()
+        grasp[2] = max(hi[2] - min(c.grasp_depth, size[2] / 2), lo[2] + FINGERTIP + 0.003)
+        yaw = base_yaw
+        if across > FINGER_SPAN and other <= FINGER_SPAN:
+            yaw = base_yaw + np.pi / 2
+        elif across > FINGER_SPAN:    # a rim grasp on the closing axis, on the side nearer the hand
+            axis = np.array([closing[0], closing[1]]) / max(np.hypot(closing[0], closing[1]), 1e-9)
+            side = 1.0 if float(np.dot(_eef_pos(env)[:2] - centre[:2], axis)) >= 0 else -1.0
+            grasp[:2] = centre[:2] + axis * (across / 2 - c.rim_inset) * side
+            grasp[2] = max(hi[2] - min(c.rim_depth, size[2] / 2), lo[2] + FINGERTIP + 0.003)
+        tlo, thi, tcentre = _target_box(env, target)
+        hold = grasp - np.array([centre[0], centre[1], lo[2]])    # eef relative to the object's bottom centre
+        place = np.array([tcentre[0] + hold[0], tcentre[1] + hold[1], thi[2] + c.place_clearance + hold[2]])
+        carry_z = max(hi[2], place[2], grasp[2]) + c.lift
+        return _State(phase="above", obj=obj, grasp=tuple(grasp), place=tuple(place), carry_z=float(carry_z),
+                      yaw=float(yaw))
+
+    # ------------------------------------------------------------- stepping
+    def _step(self, env, s: _State, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, _State]:
+        """(action, next state) at measured eef pose ``pos``, ``rot``."""
+        c = self.config
+        grasp, place = np.array(s.grasp), np.array(s.place)
+        targets = {"above": grasp + [0.0, 0.0, c.approach], "descend": grasp, "close": grasp,
+                   "lift": np.array([grasp[0], grasp[1], s.carry_z]), "carry": np.array([place[0], place[1], s.carry_z]),
+                   "lower": place, "open": place, "retreat": np.array([place[0], place[1], s.carry_z])}
+        target = targets.get(s.phase, pos)
+        action = np.zeros(7)
+        action[:3] = np.clip((target - pos) * self.gain, -1.0, 1.0)
+        rot_err = _rot_error(rot, _yaw_rotation(self._start_rot, s.yaw))
+        action[3:6] = np.clip(2.0 * rot_err / ROT_SCALE, -1.0, 1.0)
+        action[6] = 1.0 if s.phase in CLOSED else -1.0
+        if s.phase == "done":
+            return action, s
+        timed = {"close": c.close_steps, "open": c.open_steps}
+        if s.phase in timed:
+            finished = s.steps + 1 >= timed[s.phase]
+        else:
+            aligned = s.phase != "above" or np.linalg.norm(rot_err) < c.yaw_tol
+            finished = (np.linalg.norm(target - pos) < c.reach_tol and aligned) or s.steps + 1 >= c.max_phase_steps
+        if finished:
+            return action, replace(s, phase=PHASES[PHASES.index(s.phase) + 1], steps=0)
+        return action, replace(s, steps=s.steps + 1)
+
+
+def _target_box(env, target: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(low, high, centre) of where an object is to go: another object's box, or a
+    region's site (its centre, with the box of the fixture or object it belongs to)."""
+    e = env.sim_env
+    if target in e.obj_body_id:
+        lo, hi = body_aabb(e, target)
+        return lo, hi, (lo + hi) / 2
+    site = e.object_sites_dict[target]
+    centre = np.array(e.sim.data.get_site_xpos(site.name))
+    owner = getattr(site, "parent_name", None) or target.rsplit("_", 2)[0]
+    owner = next((n for n in e.obj_body_id if target.startswith(n + "_")), owner)
+    if owner in e.obj_body_id:
+        lo, hi = body_aabb(e, owner)
+        return lo, hi, centre
+    return centre, centre, centre
+
+
+def _eef_pos(env) -> np.ndarray:
+    e = env.sim_env
+    return np.array(e.sim.data.site_xpos[e.robots[0].eef_site_id])
+
+
+def _eef_rot(env) -> np.ndarray:
+    e = env.sim_env
+    return np.array(e.sim.data.site_xmat[e.robots[0].eef_site_id]).reshape(3, 3)
+
+
+def _yaw(rot: np.ndarray) -> float:
+    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+
+
+def _yaw_rotation(start: np.ndarray, yaw: float) -> np.ndarray:
+    """The start orientation turned about world z to eef yaw ``yaw``."""
+    d = yaw - _yaw(start)
+    rz = np.array([[np.cos(d), -np.sin(d), 0], [np.sin(d), np.cos(d), 0], [0, 0, 1]])
+    return rz @ start
+
+
+def _rot_error(rot: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """(3,) axis-angle (world frame) that turns ``rot`` into ``goal``."""
+    r = goal @ rot.T
+    angle = float(np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)))
+    if angle < 1e-6:
+        return np.zeros(3)
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2 * np.sin(angle))
+    return axis * angle
