@@ -149,3 +149,111 @@ def test_the_oracle_runs_through_the_executor_on_the_suite(tmp_path):
     assert results["summary"]["episodes"] == 2 and results["summary"]["successes"] >= 1
     assert json.loads((tmp_path / "run" / "results.json").read_text())["env"]["id"] == OBJECT
     assert tasks in ([0, 1], [None, None])
+
+
+def _write_official_hdf5(path, env_id: str, task_id: int, n_success_steps: int = 200) -> None:
+    """A file in LIBERO's robomimic layout: demo_0 the scripted expert's episode (success),
+    demo_1 twenty random actions (no success), each with states before every action,
+    recorded as LIBERO records (and replays) a demonstration: from a reset to its first
+    state, with no wait steps."""
+    import h5py
+
+    env = gym.make(env_id, task_id=task_id)
+    u = env.unwrapped
+    demos = []
+    for policy in ("expert", "random"):
+        env.reset(seed=TEST_SEED_START + 3)
+        u.reset_to_state(task_id, u.sim_env.sim.get_state().flatten())
+        expert = make_expert(env_id, expert_rng(3))
+        expert.reset(env)
+        rng = np.random.default_rng(1)
+        states, actions, dones = [], [], []
+        for _ in range(n_success_steps if policy == "expert" else 20):
+            states.append(np.array(u.sim_env.sim.get_state().flatten()))
+            a = expert.act(env) if policy == "expert" else rng.uniform(-1, 1, 7)
+            actions.append(a)
+            _, _, terminated, _, info = env.step(a)
+            dones.append(int(info["success"]))
+            if terminated:
+                break
+        demos.append((np.array(actions), np.array(states), np.array(dones)))
+    with h5py.File(path, "w") as h:
+        data = h.create_group("data")
+        data.attrs["problem_info"] = json.dumps({"language_instruction": u.tasks[task_id].language,
+                                                 "problem_name": "libero_tabletop_manipulation"})
+        data.attrs["bddl_file_name"] = u.tasks[task_id].bddl_file
+        for i, (actions, states, dones) in enumerate(demos):
+            g = data.create_group(f"demo_{i}")
+            g.create_dataset("actions", data=actions)
+            g.create_dataset("states", data=states)
+            g.create_dataset("dones", data=dones)
+            g.create_dataset("rewards", data=dones.astype(float))
+    env.close()
+
+
+@pytest.mark.slow
+def test_official_hdf5_demonstrations_convert_and_replay_to_their_outcome(tmp_path):
+    from tfp_bench.dataset import load_dataset
+    from tfp_bench.hdf5_demos import convert_hdf5
+
+    f = tmp_path / "pick_up_the_alphabet_soup_demo.hdf5"
+    _write_official_hdf5(f, OBJECT, 0)
+    meta = convert_hdf5([f], OBJECT, tmp_path / "demos")
+    demos = meta["source"]["demos"]
+    assert [(d["demo"], d["recorded_success"], d["replay_success"]) for d in demos] == [
+        ("demo_0", True, True), ("demo_1", False, False)]
+    data, meta2 = load_dataset(tmp_path / "demos")
+    assert meta2["sha256"] == meta["sha256"] and meta["episodes"] == 2 and meta["schedules"] == ["full"]
+    first = data.get("episode") == 0
+    steps = demos[0]["steps"]
+    assert int(first.sum()) == -(-steps // 10)                      # one query per 10 actions
+    assert int(data.get("executed")[first].sum()) == steps          # every recorded action, once
+    assert data.get("chunk").shape[1:] == (10, 7) and bool(data.get("is_init")[0])
+    assert meta["instructions"] == ["pick up the alphabet soup and place it in the basket"]
+    # and the converted dataset trains
+    from tfp_bench.training import TrainConfig, train
+    ck = train(tmp_path / "demos", "tfp", tmp_path / "tfp.pt", TrainConfig(steps=2, batch_episodes=2, unroll=2,
+                                                                          log_every=1),
+               policy_overrides={"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1})
+    assert ck.exists()
+
+
+def test_hdf5_files_that_are_not_libero_demos_are_refused_clearly(tmp_path):
+    import h5py
+
+    from tfp_bench.hdf5_demos import convert_hdf5
+
+    with pytest.raises(ValueError, match=r"no such file \(expected a LIBERO demonstration HDF5 file\)"):
+        convert_hdf5([tmp_path / "missing.hdf5"], OBJECT, tmp_path / "out")
+    (tmp_path / "text.hdf5").write_text("not hdf5")
+    with pytest.raises(ValueError, match=r"text.hdf5: not an HDF5 file"):
+        convert_hdf5([tmp_path / "text.hdf5"], OBJECT, tmp_path / "out")
+    with h5py.File(tmp_path / "empty.hdf5", "w") as h:
+        h.create_group("data").create_group("demo_0").create_dataset("actions", data=np.zeros((3, 7)))
+    with pytest.raises(ValueError, match=r"empty.hdf5: data/demo_0 lacks \['states'\]"):
+        convert_hdf5([tmp_path / "empty.hdf5"], OBJECT, tmp_path / "out")
+    with pytest.raises(ValueError, match=r"the env must be a TFP/LIBERO-\* id, got 'TFP/ObjectSwap-v1'"):
+        convert_hdf5([tmp_path / "empty.hdf5"], "TFP/ObjectSwap-v1", tmp_path / "out")
+    with h5py.File(tmp_path / "other.hdf5", "w") as h:
+        g = h.create_group("data")
+        g.attrs["problem_info"] = json.dumps({"language_instruction": "fold the towel"})
+        d = g.create_group("demo_0")
+        d.create_dataset("actions", data=np.zeros((3, 7)))
+        d.create_dataset("states", data=np.zeros((3, 5)))
+    with pytest.raises(ValueError, match=r"instruction 'fold the towel'.* are of no task of TFP/LIBERO-Object-v0"):
+        convert_hdf5([tmp_path / "other.hdf5"], OBJECT, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_collect_command_converts_hdf5_files_and_says_what_it_needs(tmp_path):
+    from typer.testing import CliRunner
+
+    from tfp_bench.cli import app
+
+    runner = CliRunner()
+    r = runner.invoke(app, ["collect", "--env", OBJECT, "--from-hdf5"])
+    assert r.exit_code != 0 and "--from-hdf5 needs one or more LIBERO demonstration files" in r.output
+    r = runner.invoke(app, ["collect", "--env", OBJECT, "a.hdf5"])
+    assert r.exit_code != 0 and "collect takes files only with --from-hdf5" in r.output
+    r = runner.invoke(app, ["collect", "--env", OBJECT, "--from-hdf5", str(tmp_path / "none.hdf5")])
+    assert r.exit_code != 0 and "no such file" in r.output and "Traceback" not in r.output

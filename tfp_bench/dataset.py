@@ -91,19 +91,24 @@ def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
             on_episode(i, record)
     for sess in sessions:
         sess.close()
+    return write_dataset(out, parts, {
+        "env_id": env_id, "track": track, "executor": executor.to_dict(), "schedules": list(schedules),
+        "control_dt": session.chunked.control_dt, "horizon": executor.horizon,
+        "seeds": seeds, "episodes": len(seeds), "instructions": instructions, "obs_keys": obs_keys,
+        "expert_success": sum(o["success"] for o in outcomes)})
+
+
+def write_dataset(out: str | Path, parts: list[TensorDict], meta: dict[str, Any]) -> dict[str, Any]:
+    """Write the episodes' rows ``parts`` (each batch [T], the fields of the module
+    docstring) and ``meta`` (plus ``queries`` and ``sha256``) to folder ``out``, which
+    appears whole or not at all; returns the meta."""
+    out = Path(out)
     data = torch.cat(parts, dim=0)
     tmp = out.with_name(out.name + ".partial")
     if tmp.exists():
         shutil.rmtree(tmp)
     data.memmap_(str(tmp / "data"))
-    meta = {
-        "env_id": env_id, "track": track, "executor": executor.to_dict(), "schedules": list(schedules),
-        "control_dt": session.chunked.control_dt, "horizon": executor.horizon,
-        "seeds": seeds, "episodes": len(seeds), "queries": int(data.batch_size[0]),
-        "instructions": instructions, "obs_keys": obs_keys,
-        "expert_success": sum(o["success"] for o in outcomes),
-        "sha256": dataset_hash(data),
-    }
+    meta = {**meta, "queries": int(data.batch_size[0]), "sha256": dataset_hash(data)}
     write_json_atomic(tmp / "meta.json", meta)
     if out.exists():
         shutil.rmtree(out)

@@ -252,6 +252,31 @@ class LiberoEnv(gym.Env):
             np.random.set_state(saved)
         return self._observation(raw), self._info()
 
+    def reset_to_state(self, task_id: int, state: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Start task ``task_id`` from a flattened MuJoCo state ``[time, qpos, qvel]`` (a
+        recorded demonstration's first state), with no wait steps, as LIBERO replays its
+        demonstrations. Privileged: for converting and replaying recorded demonstrations."""
+        if not (is_int(task_id) and 0 <= task_id < TASKS_PER_SUITE):
+            raise ValueError(f"task_id must be an integer 0-{TASKS_PER_SUITE - 1}, got {task_id!r}")
+        if self.config.task_id is not None and task_id != self.config.task_id:
+            raise ValueError(f"this env serves task {self.config.task_id} only, got task_id={task_id}")
+        state = np.asarray(state, dtype=np.float64).reshape(-1)
+        expected = self.tasks[task_id].init_states.shape[1]
+        if state.shape != (expected,):
+            raise ValueError(f"a {self.config.suite} task {task_id} state has {expected} values "
+                             f"([time, qpos, qvel]), got {state.shape[0]}")
+        self.task, self.init_state, self._steps, self.settle_steps = self.tasks[task_id], -1, 0, 0
+        env = self._libero_env(task_id)
+        saved = np.random.get_state()
+        try:
+            np.random.seed(0)
+            _restore_grippers(env.env)
+            env.reset()
+            raw = env.set_init_state(state)
+        finally:
+            np.random.set_state(saved)
+        return self._observation(raw), self._info()
+
     def step(self, action: Any):
         act = validate_box_action(action, self.action_space)
         raw, _, _, _ = self._libero_env(self.task.task_id).step(act)

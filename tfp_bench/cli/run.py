@@ -101,6 +101,22 @@ def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) 
     return meta
 
 
+def _convert(env_id: str, track: str, files: list[str], dest: Path) -> dict:
+    from tfp_bench.hdf5_demos import convert_hdf5
+
+    try:
+        meta = convert_hdf5(files, env_id, dest, track)
+    except ValueError as exc:
+        _fail(str(exc))
+    bad = [f"{d['file']}:{d['demo']}" for d in meta["source"]["demos"]
+           if d["recorded_success"] is not None and d["recorded_success"] != d["replay_success"]]
+    console.print(f"{meta['episodes']} demonstrations, {meta['queries']} queries, replayed successfully "
+                  f"{meta['expert_success']}/{meta['episodes']} -> {dest} (sha256 {meta['sha256'][:12]})")
+    if bad:
+        console.print(f"[yellow]replay disagrees with the recording for {len(bad)}: {', '.join(bad[:10])}[/yellow]")
+    return meta
+
+
 def _train(agent: str, dataset: Path, out: Path, steps: int, mode: str, seed: int, device: str = "auto") -> Path:
     from tfp_bench.training import train
 
@@ -232,11 +248,25 @@ def collect_(env_id: str = EnvOpt,
              schedule: str = typer.Option(EXEC.schedule, "--schedule", help="executor schedule of the demos: "
                                           "full | adaptive | random | jitter | mixed (episode i under the i-th of "
                                           "full, adaptive, random, jitter, in turn)"),
-             out: str = typer.Option("", help="dataset folder (default data/<env>__<track>__<schedule>__<N>)")) -> None:
-    """Collect scripted-expert demonstrations through the executor into a TensorDict memmap."""
+             out: str = typer.Option("", help="dataset folder (default data/<env>__<track>__<schedule>__<N>)"),
+             from_hdf5: bool = typer.Option(False, "--from-hdf5", help="convert LIBERO's recorded demonstrations "
+                                            "(robomimic-layout HDF5 FILES, TFP/LIBERO-* envs) instead of running "
+                                            "the expert"),
+             files: list[str] = typer.Argument(None, help="with --from-hdf5: the HDF5 files", show_default=False)
+             ) -> None:
+    """Collect scripted-expert demonstrations through the executor into a TensorDict memmap,
+    or, with --from-hdf5, convert LIBERO's recorded demonstrations."""
     if out:
         try:
             check_writable_dir(out, "--out")
         except ValueError as exc:
             _fail(str(exc))
+    if files and not from_hdf5:
+        _fail(f"collect takes files only with --from-hdf5, got {files}")
+    if from_hdf5:
+        if not files:
+            _fail("--from-hdf5 needs one or more LIBERO demonstration files: tfp-bench collect --env "
+                  "TFP/LIBERO-Object-v0 --from-hdf5 FILE...")
+        _convert(env_id, track, files, Path(out) if out else common.OUT.data / f"{env_id.replace('/', '_')}__{track}__hdf5")
+        return
     _collect(env_id, episodes, track, schedule, Path(out) if out else _dataset_dir(env_id, track, schedule, episodes))
