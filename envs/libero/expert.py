@@ -4,7 +4,7 @@ OSC delta-pose controller.
 It reads the task's first goal relation that does not hold yet, ``On(A, B)`` or
 ``In(A, region)``, and moves A there in phases: above the grasp point, down, close, lift,
 over the target, down, open, up; then it goes on to the next unmet relation (Long's
-two-step tasks). The grasp follows from A's bounding box: an object that fits between the
+two-step tasks), or tries the same one again (up to three times) if it still fails. The grasp follows from A's bounding box: an object that fits between the
 fingers (<= 7 cm across the closing axis, turned 90 degrees about z when that makes it
 fit) is held at its centre, a wider one (a bowl or a plate) by its rim on the closing
 axis. Relations it cannot act on (``Open``, ``Close``, ``TurnOn``: articulated fixtures)
@@ -14,8 +14,9 @@ Closed loop: each action is a proportional step toward the phase's target from t
 measured end-effector pose; phases end when the target is reached (or after a step
 limit). ``predict_chunk`` rolls the same rule forward on a kinematic model of the arm (it
 moves toward the target at the controller's measured speed), so the executor's chunks
-are what the expert would do; each new query re-plans from the measured pose. Seeded
-variation: speeds and pauses drawn per episode from ``rng``.
+are what the expert would do, and the actions ``act`` then consumes are that chunk's;
+each new query re-plans from the measured pose. Seeded variation: the proportional gain
+(the arm's speed) drawn per episode from ``rng``.
 
 Signature as every expert: ``LiberoExpert(rng)``, ``reset(env)``, ``act(env)``,
 ``predict_chunk(env, H)``.
@@ -49,13 +50,22 @@ class LiberoExpertConfig:
         rim_depth: how far below the rim the fingertips close in a rim grasp (m).
         place_clearance: gap between the held object's bottom and the target's top
             when it is let go (m).
+        set_down_gap: the lowering also ends once the held object's bottom is this close
+            to the target's top (it has touched down short of the planned height).
         reach_tol: distance at which a position target counts as reached (m).
         yaw_tol: orientation error (rad) below which the hand counts as turned to the
             grasp (the descent waits for it).
         close_steps, open_steps: gripper steps.
+        narrow_steps: closing steps at the start of a rim grasp's descent (each moves the
+            gripper command a quarter of its range), so the fingers straddle the rim
+            half open and clear what stands around the object.
         gain: proportional gain, action units per metre (saturates at 1).
         speed_jitter: the gain scaled by U[1 - j, 1 + j] per episode.
-        max_phase_steps: a phase ends after this many steps whatever the error.
+        max_phase_steps: a phase ends after this many steps whatever the error;
+            ``max_descend_steps`` for the descents to the grasp and the set-down, where
+            contact can hold the hand a few millimetres off its target.
+        max_tries: attempts per goal relation; a move that ends with the relation still
+            unmet is tried again (a rim grasp from the other side).
     """
 
     approach: float = 0.10
@@ -64,13 +74,17 @@ class LiberoExpertConfig:
     rim_inset: float = 0.009
     rim_depth: float = 0.02
     place_clearance: float = 0.02
+    set_down_gap: float = 0.01
     reach_tol: float = 0.008
     yaw_tol: float = 0.05
     close_steps: int = 12
+    narrow_steps: int = 2
     open_steps: int = 10
     gain: float = 40.0
     speed_jitter: float = 0.15
     max_phase_steps: int = 80
+    max_descend_steps: int = 25
+    max_tries: int = 3
 
 
 PHASES = ("above", "descend", "close", "lift", "carry", "lower", "open", "retreat", "done")
@@ -88,6 +102,8 @@ class _State:
     place: tuple[float, float, float] = (0.0, 0.0, 0.0)   # eef position to open at
     carry_z: float = 0.0
     yaw: float = 0.0                                       # eef yaw target (rad, world z)
+    target: str | None = None                              # where the object goes (object or region)
+    rim: bool = False                                      # a rim grasp (a wide object)
 
 
 class LiberoExpert:
@@ -99,8 +115,9 @@ class LiberoExpert:
         self.rng, self.config = rng, config
         self.gain = config.gain
         self.state = _State()
+        self._pending: list[tuple[np.ndarray, _State]] = []
         self._start_rot = np.eye(3)
-        self._done: set[tuple[str, ...]] = set()
+        self._tries: dict[tuple[str, ...], int] = {}
 
     # ------------------------------------------------------------------ API
     def reset(self, env) -> None:
@@ -108,31 +125,46 @@ class LiberoExpert:
         c = self.config
         self.gain = c.gain * float(self.rng.uniform(1 - c.speed_jitter, 1 + c.speed_jitter))
         self._start_rot = _eef_rot(env)
-        self._done = set()
+        self._tries = {}
+        self._pending = []
         self.state = self._plan(env)
 
     def act(self, env) -> np.ndarray:
+        """The next action, consumed. After ``predict_chunk`` it is that chunk's next
+        action and state (what the executor ran); otherwise computed from the measured pose."""
         env = env.unwrapped
-        pos, rot = _eef_pos(env), _eef_rot(env)
-        action, self.state = self._step(env, self.state, pos, rot)
+        if self._pending:
+            action, self.state = self._pending.pop(0)
+        else:
+            pos, rot = _eef_pos(env), _eef_rot(env)
+            action, self.state = self._step(env, self.state, pos, rot)
         if self.state.phase == "done" and self._next_relation(env) is not None:
             self.state = self._plan(env)
+            self._pending = []
         return action
 
     def predict_chunk(self, env, horizon: int) -> np.ndarray:
+        """The next ``horizon`` actions from the measured pose, on the kinematic model. Only
+        the first step may open or close the gripper (its phase change is judged on the
+        measured pose); later steps hold the phase rather than switch the gripper on a
+        predicted arrival, so a chunk never grasps where the arm has not been seen to be."""
         env = env.unwrapped
         pos, rot = _eef_pos(env), _eef_rot(env)
         state, out = self.state, []
-        for _ in range(horizon):
-            action, state = self._step(env, state, pos, rot)
-            out.append(action)
+        for i in range(horizon):
+            action, nxt = self._step(env, state, pos, rot)
+            if i > 0 and (nxt.phase in CLOSED) != (state.phase in CLOSED):
+                nxt = replace(state, steps=state.steps + 1)   # the switch waits for the next query
+            out.append((action, nxt))
+            state = nxt
             pos = pos + np.clip(action[:3], -1, 1) * TRACK_SPEED
-        return np.stack(out)
+        self._pending = list(out)
+        return np.stack([a for a, _ in out])
 
     # -------------------------------------------------------------- planning
     def _next_relation(self, env) -> list[str] | None:
         for rel, ok in env.goal_relations():
-            if not ok and rel[0] in ("on", "in") and tuple(rel) not in self._done:
+            if not ok and rel[0] in ("on", "in") and self._tries.get(tuple(rel), 0) < self.config.max_tries:
                 return rel
         return None
 
@@ -141,7 +173,8 @@ class LiberoExpert:
         rel = self._next_relation(env)
         if rel is None:
             return _State(phase="done")
-        self._done.add(tuple(rel))
+        attempt = self._tries.get(tuple(rel), 0)
+        self._tries[tuple(rel)] = attempt + 1
         c = self.config
         e = env.sim_env
         obj, target = rel[1], rel[2]
@@ -155,22 +188,32 @@ class LiberoExpert:
         other = abs(closing[1]) * size[0] + abs(closing[0]) * size[1]
         grasp = centre.copy()
         grasp[2] = max(hi[2] - min(c.grasp_depth, size[2] / 2), lo[2] + FINGERTIP + 0.003)
-        yaw = base_yaw
+        yaw, rim = base_yaw, False
         if across > FINGER_SPAN and other <= FINGER_SPAN:
             yaw = base_yaw + np.pi / 2
         elif across > FINGER_SPAN:    # a rim grasp on the closing axis, on the side nearer the hand
             axis = np.array([closing[0], closing[1]]) / max(np.hypot(closing[0], closing[1]), 1e-9)
-            side = 1.0 if float(np.dot(_eef_pos(env)[:2] - centre[:2], axis)) >= 0 else -1.0
-            grasp[:2] = centre[:2] + axis * (across / 2 - c.rim_inset) * side
+            reach = across / 2 - c.rim_inset
+            # the side whose outer finger has the most room from the other objects;
+            # a retry takes the rim from the other side
+            room = {side: _clearance(env, obj, centre[:2] + axis * (reach + FINGER_SPAN / 2) * side)
+                    for side in (1.0, -1.0)}
+            side = max(room, key=room.get) * (-1.0 if attempt % 2 else 1.0)
+            grasp[:2] = centre[:2] + axis * reach * side
+            rim = True
             grasp[2] = max(hi[2] - min(c.rim_depth, size[2] / 2), lo[2] + FINGERTIP + 0.003)
         tlo, thi, tcentre = _target_box(env, target)
         hold = grasp - np.array([centre[0], centre[1], lo[2]])    # eef relative to the object's bottom centre
         place = np.array([tcentre[0] + hold[0], tcentre[1] + hold[1], thi[2] + c.place_clearance + hold[2]])
         carry_z = max(hi[2], place[2], grasp[2]) + c.lift
         return _State(phase="above", obj=obj, grasp=tuple(grasp), place=tuple(place), carry_z=float(carry_z),
-                      yaw=float(yaw))
+                      yaw=float(yaw), target=target, rim=bool(rim))
 
     # ------------------------------------------------------------- stepping
+    def _limit(self, phase: str) -> int:
+        c = self.config
+        return c.max_descend_steps if phase in ("descend", "lower") else c.max_phase_steps
+
     def _step(self, env, s: _State, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, _State]:
         """(action, next state) at measured eef pose ``pos``, ``rot``."""
         c = self.config
@@ -184,6 +227,8 @@ class LiberoExpert:
         rot_err = _rot_error(rot, _yaw_rotation(self._start_rot, s.yaw))
         action[3:6] = np.clip(2.0 * rot_err / ROT_SCALE, -1.0, 1.0)
         action[6] = 1.0 if s.phase in CLOSED else -1.0
+        if s.phase == "descend" and s.rim:   # a rim grasp narrows the fingers on the way down, then holds them
+            action[6] = 1.0 if s.steps < c.narrow_steps else 0.0
         if s.phase == "done":
             return action, s
         timed = {"close": c.close_steps, "open": c.open_steps}
@@ -191,10 +236,27 @@ class LiberoExpert:
             finished = s.steps + 1 >= timed[s.phase]
         else:
             aligned = s.phase != "above" or np.linalg.norm(rot_err) < c.yaw_tol
-            finished = (np.linalg.norm(target - pos) < c.reach_tol and aligned) or s.steps + 1 >= c.max_phase_steps
+            finished = (np.linalg.norm(target - pos) < c.reach_tol and aligned) or s.steps + 1 >= self._limit(s.phase)
+            if s.phase == "lower" and not finished:   # set down: the held object rests on (or just above) its target
+                gap = body_aabb(env.sim_env, s.obj)[0][2] - _target_box(env, s.target)[1][2]
+                finished = -0.005 < gap < c.set_down_gap
         if finished:
             return action, replace(s, phase=PHASES[PHASES.index(s.phase) + 1], steps=0)
         return action, replace(s, steps=s.steps + 1)
+
+
+def _clearance(env, obj: str, point: np.ndarray) -> float:
+    """Horizontal distance (m) from ``point`` to the nearest box of the task's other
+    objects and fixtures."""
+    e = env.sim_env
+    best = np.inf
+    for name in env.task.movable():
+        if name == obj:
+            continue
+        lo, hi = body_aabb(e, name)
+        d = np.maximum(np.maximum(lo[:2] - point, point - hi[:2]), 0.0)
+        best = min(best, float(np.hypot(*d)))
+    return best
 
 
 def _target_box(env, target: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
