@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401
-from tfp_bench.envs import A1_ENV_IDS, check_env_id, make_expert
+from tfp_bench.envs import A1_ENV_IDS, check_env_id, make_expert, task_spec
 from tfp_bench.envs.a1.base import A1EnvConfig
 
 from .conftest import task_params
@@ -198,9 +198,11 @@ _ENVS: dict[str, gym.Env] = {}
 
 
 def _env(env_id: str) -> gym.Env:
-    """One env per id for the reset checks (ShellGame's constructor takes seconds)."""
+    """One env per id for the reset checks (ShellGame's constructor takes seconds); a
+    LIBERO suite pinned to one task, so that it keeps one scene (about 1 GB) built."""
     if env_id not in _ENVS:
-        _ENVS[env_id] = gym.make(env_id)
+        libero = task_spec(env_id).simulator == "libero"
+        _ENVS[env_id] = gym.make(env_id, **({"task_id": 0, "max_task_envs": 1} if libero else {}))
         _ENVS[env_id].reset(seed=0)
     return _ENVS[env_id]
 

@@ -45,11 +45,14 @@ def test_the_four_suites_register_with_their_budgets_and_instructions():
 def test_seeds_pick_tasks_and_init_states_and_training_seeds_never_run_a_stored_state():
     env = gym.make(SPATIAL)   # the whole suite: the seed picks the task
     _, info = env.reset(seed=TEST_SEED_START + 23)
-    assert (info["task_id"], info["init_state"]) == (3, 2)
-    _, info = env.reset(seed=13)
+    assert (info["task_id"], info["init_state"]) == (2, 3)
+    _, info = env.reset(seed=31)
     assert (info["task_id"], info["init_state"]) == (3, -1)   # a sampled layout, not a test state
-    _, info = env.reset(seed=13, options={"init_state": 7})
+    _, info = env.reset(seed=31, options={"init_state": 7})
     assert (info["task_id"], info["init_state"]) == (3, 7)
+    assert len(env.unwrapped._envs) == 2                      # tasks 2 and 3 built, at most max_task_envs kept
+    env.reset(seed=TEST_SEED_START + 45)                      # task 4: task 2's env is closed
+    assert sorted(env.unwrapped._envs) == [3, 4]
     with pytest.raises(ValueError, match=r"init_state must be an integer 0-49, got 50"):
         env.reset(seed=1, options={"init_state": 50})
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['task'\]"):
@@ -148,7 +151,7 @@ def test_the_oracle_runs_through_the_executor_on_the_suite(tmp_path):
     tasks = [e.get("task_id") for e in results["episodes"]]
     assert results["summary"]["episodes"] == 2 and results["summary"]["successes"] >= 1
     assert json.loads((tmp_path / "run" / "results.json").read_text())["env"]["id"] == OBJECT
-    assert tasks in ([0, 1], [None, None])
+    assert tasks == [0, 0]   # test seeds go in blocks of ten per task
 
 
 def _write_official_hdf5(path, env_id: str, task_id: int, n_success_steps: int = 200) -> None:

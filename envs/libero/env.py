@@ -3,8 +3,9 @@
 Each env owns LIBERO's own ``OffScreenRenderEnv`` (robosuite 1.4, LIBERO's BDDL scenes and
 assets, the Panda with its OSC_POSE controller at 20 Hz), built with
 ``hard_reset=False`` so a reset re-poses the scene instead of rebuilding it (0.3 s
-instead of about 10 s). One LIBERO env per task, built on first use and kept: an env with
-``task_id=None`` serves the whole suite, the task chosen by the seed. The task's facts are
+instead of about 10 s). One LIBERO env per task, built on first use and kept (the most
+recent ``max_task_envs``, about 1 GB each): an env with ``task_id=None`` serves the whole
+suite, the task chosen by the seed. The task's facts are
 in the ``LiberoEnv`` docstring (``tfp-bench describe TFP/LIBERO-Spatial-v0`` prints it).
 """
 
@@ -40,24 +41,30 @@ LIBERO_STREAM = 19
 def episode_of(seed: int, task_id: int | None) -> tuple[int, int | None]:
     """(task, stored init state or None) of an episode seed.
 
-    The protocol's test seeds (from ``TEST_SEED_START``) run LIBERO's stored init states:
-    the i-th test seed of a suite env (``task_id=None``) is task ``i % 10`` from init state
-    ``(i // 10) % 50``, so the first 100 are every task from init states 0-9 and the first
-    500 the published protocol (10 tasks x 50 init states); of a one-task env, init state
-    ``i % 50``. A training seed (below ``TEST_SEED_START``) never runs a stored init
-    state: LIBERO's placement sampler draws a new layout of the same scene (``None``),
-    task ``seed % 10`` in a suite env, so demonstrations never see a test configuration.
+    The protocol's test seeds (from ``TEST_SEED_START``) run LIBERO's stored init states.
+    In a suite env (``task_id=None``) they go in blocks of ten: the i-th test seed is task
+    ``(i // 10) % 10`` from init state ``i % 10 + 10 * (i // 100)``, so the first 100 are
+    init states 0-9 of every task (the reduced protocol), the first 500 the published
+    protocol (10 tasks x 50 init states), and consecutive seeds share a task (an
+    evaluation switches scenes once per ten episodes). In a one-task env the i-th test
+    seed is init state ``i % 50``. A training seed (below ``TEST_SEED_START``) never runs
+    a stored init state: LIBERO's placement sampler draws a new layout of the same scene
+    (``None``), task ``(seed // 10) % 10`` in a suite env, so demonstrations never see a
+    test configuration.
 
     Example:
-        >>> episode_of(TEST_SEED_START + 23, None), episode_of(TEST_SEED_START + 23, 4), episode_of(7, None)
-        ((3, 2), (4, 23), (7, None))
+        >>> episode_of(TEST_SEED_START + 23, None), episode_of(TEST_SEED_START + 123, None)
+        ((2, 3), (2, 13))
+        >>> episode_of(TEST_SEED_START + 23, 4), episode_of(37, None)
+        ((4, 23), (3, None))
     """
+    per = TASKS_PER_SUITE
     if seed >= TEST_SEED_START:
         i = seed - TEST_SEED_START
         if task_id is None:
-            return i % TASKS_PER_SUITE, (i // TASKS_PER_SUITE) % INIT_STATES_PER_TASK
+            return (i // per) % per, (i % per + per * (i // (per * per))) % INIT_STATES_PER_TASK
         return task_id, i % INIT_STATES_PER_TASK
-    return (seed % TASKS_PER_SUITE if task_id is None else task_id), None
+    return ((seed // per) % per if task_id is None else task_id), None
 
 
 @dataclass(frozen=True)
@@ -69,6 +76,8 @@ class LiberoConfig:
         task_id: 0-9, LIBERO's task order; None serves every task of the suite (the seed
             picks it, see :func:`episode_of`).
         image_size: (height, width) of each camera in the rgb modes.
+        max_task_envs: how many tasks' LIBERO envs a suite env keeps built (about 1 GB
+            each); the least recently used one is closed when another is needed.
         control_dt: seconds per env step (LIBERO runs at 20 Hz; fixed).
         fixes: apply the two start fixes for MuJoCo >= 3.4 (see ``LiberoEnv``); False
             runs LIBERO's plain procedure (10 wait steps), for the premise survey.
@@ -77,6 +86,7 @@ class LiberoConfig:
     suite: str
     task_id: int | None = None
     image_size: tuple[int, int] = (128, 128)
+    max_task_envs: int = 2
     control_dt: float = 0.05
     fixes: bool = True
 
@@ -91,6 +101,8 @@ class LiberoConfig:
         object.__setattr__(self, "image_size", (int(size[0]), int(size[1])))
         if self.control_dt != 0.05:
             raise ValueError(f"LIBERO runs at 20 Hz (control_dt 0.05), got control_dt={self.control_dt!r}")
+        if not (is_int(self.max_task_envs) and self.max_task_envs >= 1):
+            raise ValueError(f"max_task_envs must be an integer >= 1, got {self.max_task_envs!r}")
         if not isinstance(self.fixes, (bool, np.bool_)):
             raise ValueError(f"fixes must be True or False, got {self.fixes!r}")
 
@@ -185,14 +197,15 @@ class LiberoEnv(gym.Env):
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
                  info: str = "readable", task_id: int | None = None, image_size: tuple[int, int] = (128, 128),
-                 fixes: bool = True, suite: str | None = None) -> None:
+                 fixes: bool = True, max_task_envs: int = 2, suite: str | None = None) -> None:
         self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
         self.info_mode = check_choice("info", info, INFO_MODES)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
-        self.config = LiberoConfig(suite=suite or self.SUITE, task_id=task_id, image_size=image_size, fixes=fixes)
+        self.config = LiberoConfig(suite=suite or self.SUITE, task_id=task_id, image_size=image_size, fixes=fixes,
+                                   max_task_envs=max_task_envs)
         self.obs_mode, self.render_mode = obs_mode, render_mode
         self.tasks: tuple[LiberoTask, ...] = suite_tasks(self.config.suite)
         self.cameras = CAMERAS if "rgb" in obs_mode else {}
@@ -322,8 +335,10 @@ class LiberoEnv(gym.Env):
 
     # -------------------------------------------------------------- helpers
     def _libero_env(self, task_id: int):
-        env = self._envs.get(task_id)
+        env = self._envs.pop(task_id, None)
         if env is None:
+            while len(self._envs) >= self.config.max_task_envs:   # close the least recently used
+                self._envs.pop(next(iter(self._envs))).close()
             lib = libero_modules()
             h, w = self.config.image_size
             rgb = bool(self.cameras)
@@ -333,7 +348,7 @@ class LiberoEnv(gym.Env):
                 horizon=spec.max_steps + WAIT_STEPS + 1000, use_camera_obs=rgb,
                 has_offscreen_renderer=rgb or self.render_mode is not None,
                 camera_names=list(CAMERAS.values()), camera_heights=h, camera_widths=w)
-            self._envs[task_id] = env
+        self._envs[task_id] = env   # last = most recently used
         return env
 
     def _settle(self, env) -> dict[str, Any]:
