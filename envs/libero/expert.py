@@ -14,8 +14,10 @@ Closed loop: each action is a proportional step toward the phase's target from t
 measured end-effector pose; phases end when the target is reached (or after a step
 limit). ``predict_chunk`` rolls the same rule forward on a kinematic model of the arm (it
 moves toward the target at the controller's measured speed), so the executor's chunks
-are what the expert would do, and the actions ``act`` then consumes are that chunk's;
-each new query re-plans from the measured pose. Seeded variation: the proportional gain
+are what the expert would do; each new query re-plans from the measured pose. A rim grasp
+(a bowl's thin wall, millimetres to spare) is stricter: its chunks close or open the
+gripper only at their first step, on a measured arrival, the actions ``act`` consumes
+are the chunk's own, the descents end after 25 steps, and the set-down ends on contact. Seeded variation: the proportional gain
 (the arm's speed) drawn per episode from ``rng``.
 
 Signature as every expert: ``LiberoExpert(rng)``, ``reset(env)``, ``act(env)``,
@@ -130,10 +132,11 @@ class LiberoExpert:
         self.state = self._plan(env)
 
     def act(self, env) -> np.ndarray:
-        """The next action, consumed. After ``predict_chunk`` it is that chunk's next
-        action and state (what the executor ran); otherwise computed from the measured pose."""
+        """The next action, consumed. In a rim grasp after ``predict_chunk`` it is that
+        chunk's next action and state (what the executor ran); otherwise it is computed
+        from the measured pose."""
         env = env.unwrapped
-        if self._pending:
+        if self._pending and self.state.rim:
             action, self.state = self._pending.pop(0)
         else:
             pos, rot = _eef_pos(env), _eef_rot(env)
@@ -144,16 +147,17 @@ class LiberoExpert:
         return action
 
     def predict_chunk(self, env, horizon: int) -> np.ndarray:
-        """The next ``horizon`` actions from the measured pose, on the kinematic model. Only
-        the first step may open or close the gripper (its phase change is judged on the
-        measured pose); later steps hold the phase rather than switch the gripper on a
-        predicted arrival, so a chunk never grasps where the arm has not been seen to be."""
+        """The next ``horizon`` actions from the measured pose, on the kinematic model. In a
+        rim grasp only the first step may open or close the gripper (its phase change is
+        judged on the measured pose); later steps hold the phase rather than switch the
+        gripper on a predicted arrival, so a chunk never grasps where the arm has not been
+        seen to be."""
         env = env.unwrapped
         pos, rot = _eef_pos(env), _eef_rot(env)
         state, out = self.state, []
         for i in range(horizon):
             action, nxt = self._step(env, state, pos, rot)
-            if i > 0 and (nxt.phase in CLOSED) != (state.phase in CLOSED):
+            if state.rim and i > 0 and (nxt.phase in CLOSED) != (state.phase in CLOSED):
                 nxt = replace(state, steps=state.steps + 1)   # the switch waits for the next query
             out.append((action, nxt))
             state = nxt
@@ -210,9 +214,9 @@ class LiberoExpert:
                       yaw=float(yaw), target=target, rim=bool(rim))
 
     # ------------------------------------------------------------- stepping
-    def _limit(self, phase: str) -> int:
+    def _limit(self, s: _State) -> int:
         c = self.config
-        return c.max_descend_steps if phase in ("descend", "lower") else c.max_phase_steps
+        return c.max_descend_steps if s.rim and s.phase in ("descend", "lower") else c.max_phase_steps
 
     def _step(self, env, s: _State, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, _State]:
         """(action, next state) at measured eef pose ``pos``, ``rot``."""
@@ -236,8 +240,8 @@ class LiberoExpert:
             finished = s.steps + 1 >= timed[s.phase]
         else:
             aligned = s.phase != "above" or np.linalg.norm(rot_err) < c.yaw_tol
-            finished = (np.linalg.norm(target - pos) < c.reach_tol and aligned) or s.steps + 1 >= self._limit(s.phase)
-            if s.phase == "lower" and not finished:   # set down: the held object rests on (or just above) its target
+            finished = (np.linalg.norm(target - pos) < c.reach_tol and aligned) or s.steps + 1 >= self._limit(s)
+            if s.rim and s.phase == "lower" and not finished:   # set down: the held object rests on (or just above) its target
                 gap = body_aabb(env.sim_env, s.obj)[0][2] - _target_box(env, s.target)[1][2]
                 finished = -0.005 < gap < c.set_down_gap
         if finished:
