@@ -38,7 +38,7 @@ def _demo_index(name: str) -> int:
     return int(m.group(1)) if m else -1
 
 
-def _task_of(env, attrs: Any, path: Path) -> int:
+def _task_of(env, env_id: str, attrs: Any, path: Path) -> int:
     """The suite task a file's demonstrations are of, from its instruction or BDDL name."""
     text, bddl = "", ""
     if "problem_info" in attrs:
@@ -56,7 +56,7 @@ def _task_of(env, attrs: Any, path: Path) -> int:
         if (bddl and Path(task.bddl_file).name == bddl) or (text and norm(task.language) == norm(text)):
             return task.task_id
     raise ValueError(f"{path}: its demonstrations (instruction {text!r}, BDDL {bddl!r}) are of no task of "
-                     f"{env.spec_id}; its tasks: " + "; ".join(t.language for t in env.tasks))
+                     f"{env_id}; its tasks: " + "; ".join(t.language for t in env.tasks))
 
 
 def read_demos(path: str | Path) -> tuple[Any, list[tuple[str, np.ndarray, np.ndarray, bool | None]]]:
@@ -113,12 +113,11 @@ def convert_hdf5(files: Sequence[str | Path], env_id: str, out: str | Path, trac
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     read = [(Path(f), *read_demos(f)) for f in files]   # every file checked before any replay
     env = gym.make(env_id, obs_mode=track, **track_env_kwargs(env_id, track)).unwrapped
-    env.spec_id = env_id
     control_dt = env.config.control_dt
     parts, instructions, sources = [], [], []
     try:
         for path, attrs, demos in read:
-            task_id = _task_of(env, attrs, path)
+            task_id = _task_of(env, env_id, attrs, path)
             instr = env.tasks[task_id].language
             if instr not in instructions:
                 instructions.append(instr)
