@@ -128,11 +128,17 @@ def test_rgb_cameras_are_upright_and_distinct():
 
 
 @pytest.mark.slow
-def test_the_expert_puts_the_soup_in_the_basket():
-    env = gym.make(OBJECT, task_id=0)
-    seed = TEST_SEED_START
-    env.reset(seed=seed)
-    expert = make_expert(OBJECT, expert_rng(seed))
+@pytest.mark.parametrize("env_id, task_id, init_state", [
+    (OBJECT, 0, 0),     # alphabet soup into the basket
+    (OBJECT, 1, 1),     # a flat box beside a tall can: the hand turns to clear the can
+    (SPATIAL, 4, 0),    # a bowl in an open drawer: the rim grasp on the side the drawer's walls leave free
+])
+def test_the_expert_solves_the_starts_that_need_its_grasp_choices(env_id, task_id, init_state):
+    env = gym.make(env_id, task_id=task_id)
+    seed = TEST_SEED_START + init_state
+    _, info = env.reset(seed=seed)
+    assert info["init_state"] == init_state
+    expert = make_expert(env_id, expert_rng(seed))
     expert.reset(env)
     for step in range(env.spec.max_episode_steps):
         _, reward, terminated, _, info = env.step(expert.act(env))

@@ -4,10 +4,15 @@ OSC delta-pose controller.
 It reads the task's first goal relation that does not hold yet, ``On(A, B)`` or
 ``In(A, region)``, and moves A there in phases: above the grasp point, down, close, lift,
 over the target, down, open, up; then it goes on to the next unmet relation (Long's
-two-step tasks), or tries the same one again (up to three times) if it still fails. The grasp follows from A's bounding box: an object that fits between the
-fingers (<= 7 cm across the closing axis, turned 90 degrees about z when that makes it
-fit) is held at its centre, a wider one (a bowl or a plate) by its rim on the closing
-axis. Relations it cannot act on (``Open``, ``Close``, ``TurnOn``: articulated fixtures)
+two-step tasks), or tries the same one again (up to three times) if it still fails. The
+grasp follows from A's bounding box: an object that fits between the fingers (<= 7 cm
+across the closing axis, turned 90 degrees about z when that makes it fit) is held at its
+centre, a wider one (a bowl or a plate) by its rim. Where the hand goes is checked
+against the scene by casting rays down through MuJoCo's model: a centre grasp turns the
+hand (in 15-degree steps) until the palm clears the neighbours, a rim grasp takes the
+first side and axis (22.5-degree steps) where the outer finger's footprint is free down
+to the closing height (a drawer's walls, a cabinet's top); a retry takes the next free
+choice. Relations it cannot act on (``Open``, ``Close``, ``TurnOn``: articulated fixtures)
 make it hold still: Goal and Long tasks that need them are not solved by it.
 
 Closed loop: each action is a proportional step toward the phase's target from the
@@ -30,13 +35,17 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .geometry import body_aabb
+from .geometry import body_aabb, surface_height
 
 POS_SCALE = 0.05      # OSC_POSE: metres per unit action (controller output_max)
 ROT_SCALE = 0.5       # radians per unit action
 TRACK_SPEED = 0.012   # metres per step the arm measurably moves at a saturated action
 FINGER_SPAN = 0.07    # widest object the fingers close around at its centre (m)
 FINGERTIP = 0.011     # how far the fingertips reach below the eef site (m)
+OUTER_FINGER = (0.025, 0.04, 0.055)  # the outer finger's extent from the eef on the closing axis, half open (m)
+PALM_HALF = (0.10, 0.035)  # the hand's half extent on the closing axis and across it (m)
+PALM_BOTTOM = 0.03    # the hand's underside above the eef site (m)
+BLOCK_TOL = 0.01      # a surface this far above the fingertips' closing height still lets them in (m)
 
 
 @dataclass(frozen=True)
@@ -193,17 +202,12 @@ class LiberoExpert:
         grasp = centre.copy()
         grasp[2] = max(hi[2] - min(c.grasp_depth, size[2] / 2), lo[2] + FINGERTIP + 0.003)
         yaw, rim = base_yaw, False
-        if across > FINGER_SPAN and other <= FINGER_SPAN:
-            yaw = base_yaw + np.pi / 2
-        elif across > FINGER_SPAN:    # a rim grasp on the closing axis, on the side nearer the hand
-            axis = np.array([closing[0], closing[1]]) / max(np.hypot(closing[0], closing[1]), 1e-9)
-            reach = across / 2 - c.rim_inset
-            # the side whose outer finger has the most room from the other objects;
-            # a retry takes the rim from the other side
-            room = {side: _clearance(env, obj, centre[:2] + axis * (reach + FINGER_SPAN / 2) * side)
-                    for side in (1.0, -1.0)}
-            side = max(room, key=room.get) * (-1.0 if attempt % 2 else 1.0)
-            grasp[:2] = centre[:2] + axis * reach * side
+        if across <= FINGER_SPAN or other <= FINGER_SPAN:   # a centre grasp, turned where the hand has room
+            yaw = _centre_yaw(env, obj, size, grasp, base_yaw, 0.0 if across <= FINGER_SPAN else np.pi / 2,
+                              closing, attempt)
+        elif across > FINGER_SPAN:    # a rim grasp, on the first free side (see _rim_grasp)
+            xy, yaw = _rim_grasp(env, obj, centre, size, hi[2], base_yaw, closing, attempt, c)
+            grasp[:2] = xy
             rim = True
             grasp[2] = max(hi[2] - min(c.rim_depth, size[2] / 2), lo[2] + FINGERTIP + 0.003)
         tlo, thi, tcentre = _target_box(env, target)
@@ -247,6 +251,65 @@ class LiberoExpert:
         if finished:
             return action, replace(s, phase=PHASES[PHASES.index(s.phase) + 1], steps=0)
         return action, replace(s, steps=s.steps + 1)
+
+
+def _centre_yaw(env, obj: str, size: np.ndarray, grasp: np.ndarray, base_yaw: float, turn0: float,
+                closing: np.ndarray, attempt: int) -> float:
+    """The eef yaw of a centre grasp at ``grasp`` (3,): the start yaw ``base_yaw`` turned by
+    ``turn0`` (0, or 90 degrees when that fits the object between the fingers), or the nearest turn of it
+    (15-degree steps, up to 45 either way) that keeps the object between the fingers and
+    the hand clear of its neighbours (the palm reaches 10 cm either side on the closing
+    axis: a tall can beside a flat box stops it short of the box). Attempt k takes the
+    k-th free yaw; with none free, the unturned one."""
+    axis0 = np.array([closing[0], closing[1]]) / max(np.hypot(closing[0], closing[1]), 1e-9)
+    palm_z = grasp[2] + PALM_BOTTOM
+    free = []
+    for turn in (0, 1, -1, 2, -2, 3, -3):
+        a = turn0 + turn * np.pi / 12
+        u = _turned(axis0, a)
+        if abs(u[0]) * size[0] + abs(u[1]) * size[1] > FINGER_SPAN:
+            continue
+        perp = np.array([-u[1], u[0]])
+        palm = [grasp[:2] + u * o + perp * w for o in np.linspace(-PALM_HALF[0], PALM_HALF[0], 9)
+                for w in (-PALM_HALF[1], 0.0, PALM_HALF[1])]
+        if all(surface_height(env.sim_env, p, palm_z + 0.2, (obj,)) <= palm_z for p in palm):
+            free.append(base_yaw + a)
+    return free[attempt % len(free)] if free else base_yaw + turn0
+
+
+def _rim_grasp(env, obj: str, centre: np.ndarray, size: np.ndarray, top: float, base_yaw: float,
+               closing: np.ndarray, attempt: int, c: LiberoExpertConfig) -> tuple[np.ndarray, float]:
+    """(grasp xy (2,), eef yaw) of a rim grasp of wide object ``obj``.
+
+    Candidates: the closing axis at the start pose's, then turned by 22.5, 45, 67.5 and 90
+    degrees either way; on each axis both sides, the one whose outer finger has more room
+    from the other objects first. A candidate is free when nothing stands higher than the
+    fingertips' closing height under the outer finger's footprint (a drawer's wall, a
+    cabinet's top). Attempt k takes the k-th free candidate (a retry grasps elsewhere);
+    with none free, the start axis on the roomier side."""
+    tip = top - min(c.rim_depth, size[2] / 2) - FINGERTIP
+    half = size[:2] / 2
+    axis0 = np.array([closing[0], closing[1]]) / max(np.hypot(closing[0], closing[1]), 1e-9)
+    free, fallback = [], None
+    for turn in (0.0, 1, -1, 2, -2, 3, -3, 4):
+        a = turn * np.pi / 8
+        u = _turned(axis0, a)
+        perp = np.array([-u[1], u[0]])
+        reach = float(np.hypot(u[0] * half[0], u[1] * half[1])) - c.rim_inset   # an ellipse's radius along u
+        room = {side: _clearance(env, obj, centre[:2] + u * (reach + FINGER_SPAN / 2) * side) for side in (1.0, -1.0)}
+        for side in sorted(room, key=room.get, reverse=True):
+            xy = centre[:2] + u * reach * side
+            if fallback is None:
+                fallback = (xy, base_yaw + a)
+            outer = [xy + u * side * o + perp * w for o in OUTER_FINGER for w in (-0.012, 0.0, 0.012)]
+            if all(surface_height(env.sim_env, p, top + c.approach, (obj,)) <= tip + BLOCK_TOL for p in outer):
+                free.append((xy, base_yaw + a))
+    return free[attempt % len(free)] if free else fallback
+
+
+def _turned(v: np.ndarray, angle: float) -> np.ndarray:
+    """(2,) vector ``v`` turned by ``angle`` (rad) about z."""
+    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]) @ v
 
 
 def _clearance(env, obj: str, point: np.ndarray) -> float:

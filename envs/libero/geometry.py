@@ -42,3 +42,26 @@ def free_joint(sim_env, name: str) -> tuple[int, int]:
     if j < 0 or int(m.jnt_type[j]) != 0:  # mjJNT_FREE
         raise ValueError(f"object {name!r} has no free joint")
     return int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+
+
+def surface_height(sim_env, xy: np.ndarray, top: float, ignore: tuple[str, ...] = ()) -> float:
+    """World height (m) of the first colliding surface straight below point ``xy`` (2,)
+    from height ``top``, skipping the robot's geoms and those of the bodies named in
+    ``ignore`` (LIBERO object names); ``-inf`` when nothing is below."""
+    import mujoco
+
+    m, d = sim_env.sim.model._model, sim_env.sim.data._data
+    skip = {sim_env.obj_body_id[n] for n in ignore}
+    pnt, down, gid = np.array([xy[0], xy[1], top], np.float64), np.array([0.0, 0.0, -1.0]), np.zeros(1, np.int32)
+    for _ in range(32):
+        dist = mujoco.mj_ray(m, d, pnt, down, None, 1, -1, gid)
+        if dist < 0:
+            return -np.inf
+        g, z = int(gid[0]), float(pnt[2] - dist)
+        body = int(m.geom_bodyid[g])
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+        robot = name.startswith(("robot", "gripper", "mount"))
+        if (m.geom_contype[g] or m.geom_conaffinity[g]) and not robot and not any(_in_subtree(m, body, b) for b in skip):
+            return z
+        pnt[2] = z - 1e-4
+    return -np.inf
