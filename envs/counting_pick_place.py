@@ -176,6 +176,14 @@ class CountingPickPlaceEnv(A1TaskEnv):
         self.stage = 0
         return f"put {NUMBER_WORDS[n_target]} into the bin"
 
+    def _shift_layout(self, shift: np.ndarray) -> None:
+        self.bin_pos[:2] += shift
+        self.shift_body("bin", shift)
+        for block in self.active:
+            self.shift_body(block, shift)
+            if block in self.start_xy:
+                self.start_xy[block] = self.start_xy[block] + shift
+
     def in_bin(self, block: str) -> bool:
         p = self.data.xpos[self._bid(block)] - self.bin_pos
         return bool(abs(p[0]) < BIN_HALF[0] and abs(p[1]) < BIN_HALF[1] and p[2] < BIN_HEIGHT)

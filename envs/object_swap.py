@@ -187,6 +187,13 @@ class ObjectSwapEnv(A1TaskEnv):
         self._events: list[str] = []
         return "swap the red block and the blue block"
 
+    def _shift_layout(self, shift: np.ndarray) -> None:
+        for name in PAD_NAMES:
+            self.pad_pos[name][:2] += shift
+            self.shift_body(name, shift)
+        for block in BLOCKS:
+            self.shift_body(block, shift)
+
     def _pad_under(self, block: str) -> str | None:
         pos = self.data.xpos[self._bid(block)]
         if pos[2] > BLOCK_HALF + 0.006:

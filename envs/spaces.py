@@ -20,7 +20,7 @@ from gymnasium.vector.utils import shared_memory as _shared_memory
 from tfp_bench.results import FAILURE_TAGS
 
 INSTRUCTION_CHARSET: str = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-"
-INSTRUCTION_MAX_LEN: int = 96
+INSTRUCTION_MAX_LEN: int = 128   # LIBERO's longest (86 characters) with the language perturbation's prefix and suffix
 
 #: the forms of the ``instruction`` observation entry (make kwarg ``instruction=``):
 #: ``text`` a ``gymnasium.spaces.Text`` string (default); ``tokens`` the same string as
@@ -47,8 +47,13 @@ INSTRUCTION_VOCAB: tuple[str, ...] = (
     "chocolate", "pudding", "orange", "juice", "open", "middle", "wine", "bottle", "inside", "push", "front", "turn",
     "rack", "both", "moka", "pot", "bottom", "close", "white", "left", "yellow", "right", "book", "back",
     "compartment", "caddy", "pots", "microwave",
+    # the language perturbation's paraphrases (envs/perturbation/language.py)
+    "grab", "lift", "take", "set", "move", "exchange", "switch", "press", "start", "pull", "shut", "closed", "cube",
+    "cubes", "brick", "bricks", "container", "dish", "hamper", "marker", "target", "disc", "onto", "below",
+    "beneath", "beside", "at", "moment", "each", "four", "five", "six", "seven", "eight", "nine", "ten", "please",
+    "now", "could", "you", "go", "ahead", "for", "me", "carefully", "away",
 )
-INSTRUCTION_TOKENS: int = 24   # length of the token form (longest instruction: LIBERO's, 19 words)
+INSTRUCTION_TOKENS: int = 32   # length of the token form (longest: LIBERO's 19 words, + 7 of a paraphrase)
 PAD_TOKEN: int = 0
 
 #: the forms of ``info`` (make kwarg ``info=``): ``readable`` (default) keeps strings,

@@ -59,6 +59,8 @@ class EvalConfig:
         executor: the shared executor's settings.
         workers: worker processes (1 runs in this process).
         agent_options: passed to the agent's context (e.g. a checkpoint).
+        perturbation: ``"dim:level"`` applied to every episode (``tfp_bench.envs.perturbation``),
+            or None for the clean benchmark.
     """
 
     env_id: str
@@ -68,8 +70,13 @@ class EvalConfig:
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     workers: int = 1
     agent_options: dict[str, Any] = field(default_factory=dict)
+    perturbation: str | None = None
 
     def __post_init__(self) -> None:
+        from tfp_bench.envs.perturbation import parse_perturbation
+
+        p = parse_perturbation(self.perturbation)
+        object.__setattr__(self, "perturbation", None if p is None else p.name)
         check_obs_mode(self.env_id, self.track)  # unknown env ids and tracks fail before anything runs
         if self.episodes < 1:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
@@ -132,7 +139,7 @@ class _Runner:
             from tfp_bench.harness import Session
 
             c = self.cfg
-            self._session = Session.build(c.env_id, c.track, c.agent, c.executor, c.agent_options)
+            self._session = Session.build(c.env_id, c.track, c.agent, c.executor, c.agent_options, c.perturbation)
         return self._session
 
     def run(self, seed: int) -> tuple[dict[str, Any] | None, EpisodeFailure | None]:
@@ -211,7 +218,8 @@ def evaluate(cfg: EvalConfig, out: str | Path,
     out = Path(out)
     code = code_version()  # the code the episodes run with, read before they run
     with sigterm_raises():
-        runner = _Runner(cfg, Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options))
+        runner = _Runner(cfg, Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options,
+                                            cfg.perturbation))
         try:
             with locked(out):
                 return _evaluate_locked(cfg, out, runner, code, on_episode)
@@ -253,6 +261,6 @@ def _evaluate_locked(cfg: EvalConfig, out: Path, runner: _Runner, code: dict[str
         track=cfg.track, agent_name=cfg.agent, agent_config=agent.config(),
         checkpoint=agent.checkpoint_path(), privileged=agent.privileged,
         executor_params=cfg.executor.to_dict(), control_dt=session.chunked.control_dt,
-        seeds=seeds, episodes=[done[s] for s in seeds], code=code)
+        seeds=seeds, episodes=[done[s] for s in seeds], code=code, perturbation=cfg.perturbation)
     write_json_atomic(out / "results.json", results)
     return results

@@ -253,6 +253,7 @@ class ChunkExecutor(gym.Wrapper):
         self._rng = np.random.default_rng(0)
         self._prev: np.ndarray | None = None
         self.episode_schedule: list[tuple[int, float]] = []
+        self.reset_info: dict[str, Any] = {}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -261,7 +262,7 @@ class ChunkExecutor(gym.Wrapper):
         self._prev = None
         self.episode_schedule = []
         info = self._numeric(info)
-        self.last_info = info
+        self.last_info = self.reset_info = info
         obs = dict(obs)
         obs["dt"] = np.array([self.config.horizon * self.control_dt], dtype=np.float32)
         return obs, info

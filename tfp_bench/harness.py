@@ -35,10 +35,15 @@ INFO_SPEC = Composite(
 )
 
 
-def make_env(env_id: str, obs_mode: str, executor: ExecutorConfig) -> tuple[TransformedEnv, ChunkExecutor]:
-    """The TorchRL env (one step = one query) and the executor wrapper inside it."""
+def make_env(env_id: str, obs_mode: str, executor: ExecutorConfig,
+             perturbation: str | None = None) -> tuple[TransformedEnv, ChunkExecutor]:
+    """The TorchRL env (one step = one query) and the executor wrapper inside it;
+    ``perturbation`` (``"dim:level"``) is passed to the env."""
     check_obs_mode(env_id, obs_mode)  # an unknown env id fails here too, listing the valid ones
-    chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode, **track_env_kwargs(env_id, obs_mode)), executor)
+    kwargs = track_env_kwargs(env_id, obs_mode)
+    if perturbation is not None:
+        kwargs["perturbation"] = perturbation
+    chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode, **kwargs), executor)
     base = GymWrapper(chunked)
     base.set_info_dict_reader(default_info_dict_reader(list(INFO_SPEC.keys()), spec=INFO_SPEC))
     return TransformedEnv(base, InitTracker()), chunked
@@ -100,8 +105,8 @@ class Session:
 
     @classmethod
     def build(cls, env_id: str, obs_mode: str, agent_name: str, executor: ExecutorConfig,
-              agent_options: dict[str, Any] | None = None) -> Session:
-        env, chunked = make_env(env_id, obs_mode, executor)
+              agent_options: dict[str, Any] | None = None, perturbation: str | None = None) -> Session:
+        env, chunked = make_env(env_id, obs_mode, executor, perturbation)
         agent = make_agent(agent_name, agent_context(env_id, obs_mode, chunked, agent_options))
         if agent.privileged:
             agent.bind_env(chunked)
@@ -130,6 +135,8 @@ class Session:
         for key in ("task_id", "init_state"):  # which task and stored start (LIBERO's suites)
             if key in info:
                 record[key] = int(info[key])
+        if "perturbation" in self.chunked.reset_info:  # the episode's drawn perturbation parameters
+            record["perturbation"] = self.chunked.reset_info["perturbation"]
         return record, rollout
 
     def close(self) -> None:

@@ -80,8 +80,11 @@ def _slug(text: str) -> str:
 def entry_path(doc: dict[str, Any], root: Path) -> Path:
     """Where ``submit`` files a (valid) results document under ``root``."""
     agent = doc["agent"]
-    name = f"{_slug(agent['name'])}__{doc['executor']['schedule']}__{agent['config_hash'][:8]}.json"
-    return root / doc["track"] / _slug(doc["env"]["id"]) / name
+    name = f"{_slug(agent['name'])}__{doc['executor']['schedule']}__{agent['config_hash'][:8]}"
+    folder = root / doc["track"] / _slug(doc["env"]["id"])
+    if doc.get("perturbation"):   # robustness runs sit apart from the clean tables
+        return folder / "perturbed" / f"{name}__{_slug(doc['perturbation'].replace(':', '-'))}.json"
+    return folder / f"{name}.json"
 
 
 def _read_bytes(path: str | Path) -> bytes:

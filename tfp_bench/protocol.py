@@ -23,6 +23,7 @@ EXPERT_STREAM = 7      # scripted experts (``tfp_bench.envs.expert_rng``)
 EXECUTOR_STREAM = 11   # the executor's random and jitter schedules
 RANDOM_AGENT_STREAM = 13  # the seeded random agent
 SAMPLE_STREAM = 17     # a learned agent's flow-sampling noise
+PERTURB_STREAM = 23    # the perturbation layer (``tfp_bench.envs.perturbation``): its parameters and per-frame noise
 
 
 def train_seeds(n: int) -> list[int]:

@@ -35,7 +35,7 @@ RECORDED_PACKAGES: tuple[str, ...] = ("tfp-bench", "torch", "torchrl", "tensordi
 EPISODE_FIELDS: tuple[str, ...] = ("seed", "success", "steps", "queries", "dt_mean", "dt_std", "dt_cv", "failure_tag")
 #: recorded when the env's info has them (results files written before ``stage`` lack it);
 #: ``task_id`` and ``init_state`` on the LIBERO suites, where one file holds every task
-OPTIONAL_EPISODE_FIELDS: tuple[str, ...] = ("stage", "task_id", "init_state")
+OPTIONAL_EPISODE_FIELDS: tuple[str, ...] = ("stage", "task_id", "init_state", "perturbation")
 
 
 def config_hash(config: dict[str, Any]) -> str:
@@ -85,15 +85,17 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name: str,
                   agent_config: dict[str, Any], checkpoint: str | None, privileged: bool,
                   executor_params: dict[str, Any], control_dt: float, seeds: list[int],
-                  episodes: list[dict[str, Any]], code: dict[str, Any] | None = None) -> dict[str, Any]:
+                  episodes: list[dict[str, Any]], code: dict[str, Any] | None = None,
+                  perturbation: str | None = None) -> dict[str, Any]:
     """A results document; ``episodes`` must be one record per seed, in seed order.
-    ``code`` is the code version the episodes ran with (default: read now)."""
+    ``code`` is the code version the episodes ran with (default: read now);
+    ``perturbation`` the ``"dim:level"`` every episode ran under (recorded when set)."""
     by_seed = {e["seed"]: e for e in episodes}
     if sorted(by_seed) != sorted(seeds) or len(episodes) != len(seeds):
         raise ValueError(f"episode records do not match the seeds: {len(episodes)} records for {len(seeds)} seeds")
     fields = EPISODE_FIELDS + OPTIONAL_EPISODE_FIELDS
     ordered = [{k: by_seed[s][k] for k in fields if k in by_seed[s]} for s in seeds]
-    return {
+    doc = {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "env": {"id": env_id, "version": env_id.rsplit("-", 1)[-1], "max_episode_steps": max_episode_steps},
@@ -110,3 +112,6 @@ def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name
                     "cpu_count": os.cpu_count()},
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+    if perturbation is not None:
+        doc["perturbation"] = perturbation
+    return doc

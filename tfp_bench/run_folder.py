@@ -134,9 +134,12 @@ def locked(out: Path) -> Iterator[None]:
 def run_identity(cfg: EvalConfig, agent: Agent) -> dict[str, Any]:
     """What makes two runs' episodes interchangeable: env, track, agent name, agent config
     hash, checkpoint sha256 and executor settings (not the episode count)."""
-    return json.loads(json.dumps({  # as it reads back from run.json
-        "env_id": cfg.env_id, "track": cfg.track, "agent": cfg.agent, "agent_config_hash": config_hash(agent.config()),
-        "checkpoint_sha256": file_sha256(agent.checkpoint_path()), "executor": cfg.executor.to_dict()}))
+    identity = {"env_id": cfg.env_id, "track": cfg.track, "agent": cfg.agent,
+                "agent_config_hash": config_hash(agent.config()),
+                "checkpoint_sha256": file_sha256(agent.checkpoint_path()), "executor": cfg.executor.to_dict()}
+    if cfg.perturbation is not None:   # clean runs keep the identity their folders were written with
+        identity["perturbation"] = cfg.perturbation
+    return json.loads(json.dumps(identity))  # as it reads back from run.json
 
 
 def check_run_folder(out: Path, identity: dict[str, Any], n_records: int) -> None:

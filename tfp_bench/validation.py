@@ -378,13 +378,25 @@ def _episode_problems(i: int, ep: Any, seeds: list[int] | None) -> list[str]:
         out.append(f"{where}.failure_tag: a successful episode has tag {show(tag)}; expected null")
     elif not success and (not isinstance(tag, str) or tag not in FAILURE_TAGS):
         out.append(f"{where}.failure_tag: expected one of {', '.join(FAILURE_TAGS)}, got {show(tag)}")
-    for k in ("steps", "queries", *(f for f in OPTIONAL_EPISODE_FIELDS if f in ep)):
+    if "perturbation" in ep and not _is_perturbation_record(ep["perturbation"]):
+        out.append(f"{where}.perturbation: expected an object with dim, level and magnitude, got "
+                   f"{show(ep['perturbation'])}")
+    for k in ("steps", "queries", *(f for f in OPTIONAL_EPISODE_FIELDS if f in ep and f != "perturbation")):
         if not is_count(ep[k]):
             out.append(f"{where}.{k}: expected a non-negative integer, got {show(ep[k])}")
     for k in ("dt_mean", "dt_std", "dt_cv"):
         if not is_nonneg_number(ep[k]):
             out.append(f"{where}.{k}: expected a finite non-negative number, got {show(ep[k])}")
     return out
+
+
+def _is_perturbation_record(v: Any) -> bool:
+    """An episode's drawn perturbation: an object with ``dim`` (a known dimension),
+    ``level`` (1-5) and a finite non-negative ``magnitude``."""
+    from tfp_bench.envs.perturbation import DIMENSIONS, LEVELS
+
+    return (isinstance(v, dict) and v.get("dim") in DIMENSIONS and is_count(v.get("level")) and v["level"] in LEVELS
+            and is_nonneg_number(v.get("magnitude")))
 
 
 def _check_episodes(doc: dict[str, Any], p: list[str], seeds: list[int] | None) -> tuple[list | None, int]:
@@ -457,7 +469,31 @@ def _validate(doc: dict[str, Any], min_episodes: int) -> list[str]:
     episodes, wins = _check_episodes(doc, p, seeds)
     _check_summary(doc, p, episodes, wins)
     _check_provenance(doc, p)
+    _check_perturbation(doc, p, episodes)
     return p
+
+
+def _check_perturbation(doc: dict[str, Any], p: list[str], episodes: list | None) -> None:
+    """``perturbation`` (optional): ``"dim:level"``, and every episode drawn under it."""
+    if "perturbation" not in doc:
+        if episodes and any(isinstance(e, dict) and "perturbation" in e for e in episodes):
+            p.append("episodes: records carry a perturbation but the file has no top-level perturbation")
+        return
+    from tfp_bench.envs.perturbation import parse_perturbation
+
+    try:
+        want = parse_perturbation(doc["perturbation"])
+    except ValueError as exc:
+        p.append(f"perturbation: {exc}")
+        return
+    if want is None:
+        p.append("perturbation: expected 'DIM:LEVEL', got null (leave the key out for a clean run)")
+        return
+    for i, e in enumerate(episodes or []):
+        rec = e.get("perturbation") if isinstance(e, dict) else None
+        if not isinstance(rec, dict) or (rec.get("dim"), rec.get("level")) != (want.dim, want.level):
+            p.append(f"episodes[{i}].perturbation: expected the parameters of {want.name}, got {show(rec)}")
+            break
 
 
 def validate_results(doc: Any, min_episodes: int = PROTOCOL_EPISODES) -> list[str]:

@@ -35,11 +35,14 @@ from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric
                       instruction_entry, instruction_entry_space, validate_box_action)
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
 from .ee_control import CONTROL_MODES, EEController, ee_action_space, tcp_yaw
-from .scene import HOME_QPOS, build_scene_xml
+from ..perturbation import EpisodePerturbation, parse_perturbation
+from ..perturbation.mujoco_edits import ModelEdits
+from .scene import FRONT_CAMERA_TARGET, HOME_QPOS, build_scene_xml
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["mujoco"].obs_modes
 CAMERAS: tuple[str, ...] = ("front", "wrist")
 N_ARM: int = 6
+TABLE_CLEARANCE = 0.05  # lowest TCP height (m) a perturbed start pose may have
 ACTION_DIM: int = N_ARM + 1
 PROPRIO_DIM: int = N_ARM + 1
 #: size of the ``tcp_pose`` observation: position (3) and yaw (1)
@@ -237,7 +240,7 @@ class A1TaskEnv(gym.Env):
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None,
                  image_size: tuple[int, int] = (128, 128), physics_dt: float = 0.0025,
                  control_dt: float = 0.05, instruction: str = "text", info: str = "readable",
-                 control_mode: str | None = None) -> None:
+                 control_mode: str | None = None, perturbation: Any = None) -> None:
         self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
         self.info_mode = check_choice("info", info, INFO_MODES)
         self.control_mode = check_choice("control_mode", self.default_control_mode if control_mode is None
@@ -277,6 +280,11 @@ class A1TaskEnv(gym.Env):
             high = np.concatenate([ARM_JOINT_LIMITS[:, 1], [1.0]]).astype(np.float32)
             self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.observation_space = self._make_observation_space()
+        #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
+        #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
+        self.perturbation = self._check_perturbation(parse_perturbation(perturbation))
+        self._perturbed = EpisodePerturbation.none()
+        self._edits: ModelEdits | None = None
 
     # ----------------------------------------------------------------- task hooks
     def _task_xml(self) -> str:
@@ -296,6 +304,18 @@ class A1TaskEnv(gym.Env):
     def _fixture_rows(self) -> np.ndarray:
         """(n_fixtures, 4) fixture position and yaw."""
         raise NotImplementedError
+
+    def _shift_layout(self, shift: np.ndarray) -> None:
+        """Move every task body (objects, pads, bins) by ``shift`` (2,) metres, and the
+        task's own record of where they are (the ``layout`` perturbation). A task that
+        cannot be shifted leaves this raising."""
+        raise NotImplementedError
+
+    def _check_perturbation(self, p):
+        if p is not None and p.dim == "layout" and type(self)._shift_layout is A1TaskEnv._shift_layout:
+            raise ValueError(f"{type(self).__name__} does not support the layout perturbation (its layout is "
+                             f"part of the task's timing); the other dimensions apply")
+        return p
 
     def _check_options(self, options: dict[str, Any]) -> None:
         """ValueError for a reset option value of the wrong type or out of range, before the
@@ -331,6 +351,19 @@ class A1TaskEnv(gym.Env):
         self.data.qpos[qa:qa + 3] = pos
         self.data.qpos[qa + 3:qa + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
         self.data.qvel[va:va + 6] = 0.0
+
+    def shift_body(self, body: str, shift: np.ndarray) -> None:
+        """Move a free or mocap body by ``shift`` (2,) metres in the table plane."""
+        b = self._bid(body)
+        mocap = int(self.model.body_mocapid[b])
+        if mocap >= 0:
+            self.data.mocap_pos[mocap, :2] += shift
+            return
+        j = int(self.model.body_jntadr[b])
+        if j < 0 or int(self.model.jnt_type[j]) != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError(f"body {body!r} is neither free nor mocap")
+        adr = int(self.model.jnt_qposadr[j])
+        self.data.qpos[adr:adr + 2] += shift
 
     def body_pose(self, body: str) -> np.ndarray:
         """(7,) world position and (w, x, y, z) quaternion of a body."""
@@ -402,21 +435,34 @@ class A1TaskEnv(gym.Env):
         # Every argument is checked before any state changes (envs/inputs.py: one rule for
         # seeds and options across the envs; the task checks its option values).
         seed = check_seed(seed)
-        options = check_options(options, type(self).__name__, self.valid_options)
+        options = check_options(options, type(self).__name__, self.valid_options + ("perturbation",))
+        perturbation = self.perturbation
+        if "perturbation" in options:
+            perturbation = self._check_perturbation(parse_perturbation(options.pop("perturbation")))
         self._check_options(options)
         super().reset(seed=seed)
         rng = self.np_random
         mujoco.mj_resetData(self.model, self.data)
+        pert = self._perturbed = EpisodePerturbation.draw(perturbation, seed, n_joints=N_ARM)
+        if self._edits is None and perturbation is not None:
+            self._edits = ModelEdits(self.model, "front", FRONT_CAMERA_TARGET, ("table", "floor"))
+        if self._edits is not None:   # every reset starts from the model as built
+            self._edits.restore()
+            pert.record(self._edits.apply(pert.params))
         if self.ee_controller is None:
             noise = rng.uniform(-self.config.home_noise, self.config.home_noise, size=N_ARM)
             q0 = ctrl0 = HOME_QPOS + noise
         else:  # the same six draws, unscaled: the home TCP pose (ee_control.py) and its IK
             q0, ctrl0 = self.ee_controller.reset(rng.uniform(-1.0, 1.0, size=N_ARM), HOME_QPOS)
+        if pert.dim == "robot":
+            q0, ctrl0 = self._perturbed_start(q0, pert)
         self.data.qpos[self._arm_qadr] = q0
         self.data.qpos[self._finger_qadr] = FINGER_TRAVEL
         self.data.ctrl[:N_ARM] = ctrl0
         self.data.ctrl[N_ARM:] = FINGER_TRAVEL
-        self.instruction = self._init_episode(rng, options)
+        self.instruction = pert.instruction(self._init_episode(rng, options))
+        if pert.dim == "layout":
+            self._shift_layout(np.asarray(pert.params["shift"]))
         mujoco.mj_forward(self.model, self.data)
         for _ in range(self.config.settle_steps):
             mujoco.mj_step(self.model, self.data, nstep=self.config.n_substeps)
@@ -426,7 +472,28 @@ class A1TaskEnv(gym.Env):
         self._update_pad_contacts()
         self._after_step()
         info = self._info(physics_unstable=False)
+        if pert.dim is not None:
+            info["perturbation"] = pert.info(self.info_mode)
         return self._observation(), info
+
+    def _perturbed_start(self, q0: np.ndarray, pert: EpisodePerturbation) -> tuple[np.ndarray, np.ndarray]:
+        """The robot perturbation: start joints ``q0`` (6,) offset by the drawn radius along
+        the drawn direction (the other way, then half as far, until the joints are in range
+        and the TCP is above the table); the joints and their command (6,) each."""
+        r, u = pert.params["magnitude"], np.asarray(pert.params["direction"])
+        lo, hi = ARM_JOINT_LIMITS[:, 0], ARM_JOINT_LIMITS[:, 1]
+        q = q0
+        for k in range(12):
+            cand = q0 + (r / 2 ** (k // 2)) * u * (1 if k % 2 == 0 else -1)
+            self.data.qpos[self._arm_qadr] = cand
+            mujoco.mj_kinematics(self.model, self.data)
+            if (cand > lo).all() and (cand < hi).all() and self.data.site_xpos[self._tcp_site][2] > TABLE_CLEARANCE:
+                q = cand
+                break
+        pert.record({"applied_rad": float(np.linalg.norm(q - q0))})
+        if self.ee_controller is None:
+            return q, q.copy()
+        return self.ee_controller.start_at(q)
 
     def validate_action(self, action: Any) -> np.ndarray:
         """The action as float64 of the action space's shape ((7,) ``joint_pos``, (5,)
@@ -474,6 +541,12 @@ class A1TaskEnv(gym.Env):
         return info
 
     def _observation(self) -> dict[str, Any]:
+        obs = self._clean_observation()
+        if "front_rgb" in obs:   # the noise dimension corrupts the static camera only
+            obs["front_rgb"] = self._perturbed.corrupt(obs["front_rgb"])
+        return obs
+
+    def _clean_observation(self) -> dict[str, Any]:
         obs: dict[str, Any] = {
             "proprio": np.concatenate([self.arm_qpos, [self.finger_opening]]).astype(np.float32),
         }

@@ -78,11 +78,12 @@ def _is_learned(agent: str) -> bool:
 
 
 def _run_dir(agent: str, env_id: str, track: str, schedule: str, budget: str = DEFAULT_BUDGET,
-             train_seed: int = TRAIN.seed, noise_scale: float | None = None) -> Path:
+             train_seed: int = TRAIN.seed, noise_scale: float | None = None, perturbation: str | None = None) -> Path:
     training = None
     if _is_learned(agent):
         training = f"{budget}__seed{train_seed}" + ("" if noise_scale is None else f"__noise{noise_scale:g}")
-    return OUT.run_dir(agent, env_id, track, schedule, training)
+    path = OUT.run_dir(agent, env_id, track, schedule, training)
+    return path if perturbation is None else path.with_name(f"{path.name}__{perturbation.replace(':', '-')}")
 
 
 def _agent_options(agent: str, checkpoint: str, budget: str | None, train_seed: int,
@@ -122,6 +123,9 @@ TrainSeedOpt = typer.Option(TRAIN.seed, "--train-seed", help="training seed of a
 NoiseOpt = typer.Option(None, "--noise-scale", min=0.0, help="learned agents: scale of the flow sampler's initial "
                         "noise (default 1, sampling the learned distribution; 0 integrates from its mean: one "
                         "central chunk); recorded in the results when not 1")
+PerturbOpt = typer.Option([], "--perturb", help="run under a perturbation DIM:LEVEL (DIM: camera | robot | "
+                          "language | light | background | noise | layout; LEVEL 1-5); repeat it, or give a comma "
+                          "list, for a sweep (one run each)")
 
 
 

@@ -18,26 +18,27 @@ from tfp_bench.train_config import MODES, TrainConfig
 from . import common
 
 RUN_WORKERS = 2  # `run` is the one-command path: it uses both cores of a laptop-class machine
-from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, NoiseOpt, SchedOpt,
-                     TrackOpt, TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
+from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, NoiseOpt, PerturbOpt,
+                     SchedOpt, TrackOpt, TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
                      _run_dir, app, console)
 
 
 def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: ExecutorConfig, workers: int,
               out: str = "", checkpoint: str = "", budget: str | None = None, train_seed: int = TRAIN.seed,
-              noise_scale: float | None = None):
+              noise_scale: float | None = None, perturbation: str | None = None):
     from tfp_bench.evaluation import evaluate, load_records
 
     options = _agent_options(agent, checkpoint, budget, train_seed, noise_scale)
     try:
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
-                         executor=executor, workers=workers, agent_options=options)
+                         executor=executor, workers=workers, agent_options=options, perturbation=perturbation)
         out = Path(out) if out else _run_dir(agent, env_id, track, executor.schedule, budget or DEFAULT_BUDGET,
-                                             train_seed, noise_scale)
+                                             train_seed, noise_scale, cfg.perturbation)
         check_writable_dir(out, "--out")
         already = len(load_records(out))
         with make_progress(console) as prog:
-            task = prog.add_task(f"eval {agent} on {env_id}", total=episodes, completed=min(already, episodes),
+            under = f" under {cfg.perturbation}" if cfg.perturbation else ""
+            task = prog.add_task(f"eval {agent} on {env_id}{under}", total=episodes, completed=min(already, episodes),
                                  status=f"resumed {already}" if already else "")
             wins = [0]
 
@@ -70,10 +71,33 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
           checkpoint: str = typer.Option("", help="weights of a learned agent (default: the checkpoint that "
                                          "`tfp-bench train` wrote for --budget and --train-seed)"),
           budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
+          perturb: list[str] = PerturbOpt,
           out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>...)")) -> None:
-    """Evaluate an agent on the protocol's test seeds; resumable; writes results.json."""
-    _evaluate(env_id, agent, track, episodes, _executor(schedule, horizon, e_min), workers, out, checkpoint,
-              budget, train_seed, noise_scale)
+    """Evaluate an agent on the protocol's test seeds; resumable; writes results.json (one
+    run per --perturb, clean without)."""
+    conditions = _perturbations(perturb)
+    if out and len(conditions) > 1:
+        _fail("--out names one run folder; give one --perturb with it, or leave --out out for a sweep")
+    for p in conditions:
+        _evaluate(env_id, agent, track, episodes, _executor(schedule, horizon, e_min), workers, out, checkpoint,
+                  budget, train_seed, noise_scale, p)
+
+
+def _perturbations(values: list[str]) -> list[str | None]:
+    """The conditions of ``--perturb`` (each ``DIM:LEVEL``, or a comma list of them), in
+    order, duplicates dropped; ``[None]`` (clean) without the flag."""
+    from tfp_bench.envs.perturbation import parse_perturbation
+
+    out: list[str | None] = []
+    for v in values or []:
+        for part in v.split(","):
+            try:
+                name = parse_perturbation(part.strip()).name
+            except ValueError as exc:
+                _fail(f"--perturb: {exc}")
+            if name not in out:
+                out.append(name)
+    return out or [None]
 
 
 def _dataset_dir(env_id: str, track: str, schedule: str, episodes: int) -> Path:
@@ -206,6 +230,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         schedule: str = SchedOpt, workers: int = typer.Option(RUN_WORKERS, min=1, help="worker processes"),
         budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
         device: str = DeviceOpt,
+        perturb: list[str] = PerturbOpt,
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default ./leaderboards)"),
         replace: bool = typer.Option(False, help="replace this agent's existing leaderboard entry"),
         allow_dirty: bool = typer.Option(False, help="add it even when evaluated from a modified (dirty) tree "
@@ -216,6 +241,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
     from tfp_bench.leaderboard import SubmissionError, render, submit
 
     executor = _executor(schedule)
+    conditions = _perturbations(perturb)
     root = _leaderboard_root(leaderboard_dir, must_exist=False)
     try:
         check_obs_mode(env_id, track)
@@ -229,15 +255,18 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
             _train_with_budget(agent, env_id, track, budget, ck_path, seed=train_seed, device=device)
             # a run folder left from an earlier checkpoint at this path holds other episodes
             _set_aside(_run_dir(agent, env_id, track, schedule, budget, train_seed))
-    doc, out = _evaluate(env_id, agent, track, episodes, executor, workers, budget=budget, train_seed=train_seed,
-                         noise_scale=noise_scale)
-    try:
-        dest = submit(out / "results.json", root, replace=replace, allow_dirty=allow_dirty)
-    except SubmissionError as exc:
-        console.print(f"[yellow]not added to the leaderboard:[/yellow]\n{escape(str(exc))}")
+    added = []
+    for p in conditions:
+        doc, out = _evaluate(env_id, agent, track, episodes, executor, workers, budget=budget, train_seed=train_seed,
+                             noise_scale=noise_scale, perturbation=p)
+        try:
+            added.append(submit(out / "results.json", root, replace=replace, allow_dirty=allow_dirty))
+        except SubmissionError as exc:
+            console.print(f"[yellow]not added to the leaderboard:[/yellow]\n{escape(str(exc))}")
+    if not added:
         return
     md_path, html_path = render(root)
-    console.print(f"leaderboard entry: {dest}\nrendered: {md_path}, {html_path}")
+    console.print("leaderboard entries: " + ", ".join(map(str, added)) + f"\nrendered: {md_path}, {html_path}")
 
 
 @app.command("collect")

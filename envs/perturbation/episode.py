@@ -1,0 +1,70 @@
+"""One episode's perturbation: its drawn parameters, and the parts an env applies itself
+(the instruction's paraphrase, the static camera's per-frame noise)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .language import paraphrase
+from .noise import corrupt
+from .spec import DIMENSIONS, Perturbation, draw
+
+
+class EpisodePerturbation:
+    """The perturbation of the episode a reset started (``dim`` None: none).
+
+    ``params`` holds what was drawn and applied (JSON-ready), reported as
+    ``info["perturbation"]`` on reset; envs add what they wrote with ``record``.
+    """
+
+    def __init__(self, perturbation: Perturbation | None, params: dict[str, Any]) -> None:
+        self.perturbation = perturbation
+        self.params = params
+        self._frames = (np.random.default_rng(params["frame_seed"]) if perturbation is not None
+                        and perturbation.dim == "noise" else None)
+
+    @classmethod
+    def none(cls) -> EpisodePerturbation:
+        return cls(None, {})
+
+    @classmethod
+    def draw(cls, perturbation: Perturbation | None, seed: int | None, n_joints: int = 0) -> EpisodePerturbation:
+        """The episode's parameters, drawn from seed ``seed``'s perturbation stream (a
+        fresh entropy seed when ``seed`` is None, as Gymnasium does)."""
+        if perturbation is None:
+            return cls.none()
+        rng = perturbation.rng(seed) if seed is not None else np.random.default_rng()
+        return cls(perturbation, draw(perturbation, rng, n_joints=n_joints))
+
+    @property
+    def dim(self) -> str | None:
+        return None if self.perturbation is None else self.perturbation.dim
+
+    def record(self, applied: dict[str, Any]) -> None:
+        """Add what the env applied (a pose, colours) to ``params``."""
+        self.params.update(applied)
+
+    def instruction(self, text: str) -> str:
+        """The episode's instruction: the task's own, paraphrased under ``language``."""
+        if self.dim != "language":
+            return text
+        out, edits = paraphrase(text, int(self.params["magnitude"]), np.random.default_rng(self.params["edit_seed"]))
+        self.record({"instruction": out, "edits": edits})
+        return out
+
+    def corrupt(self, image: np.ndarray) -> np.ndarray:
+        """The static camera's frame (H, W, 3) uint8, corrupted under ``noise`` (a new
+        draw of the episode's noise stream for every frame)."""
+        if self._frames is None:
+            return image
+        p = self.params
+        return corrupt(image, p["kind"], p["magnitude"], p["angle_deg"], self._frames)
+
+    def info(self, mode: str = "readable") -> Any:
+        """``info["perturbation"]``: ``params`` (readable), or (3,) float64 [dimension index,
+        level, magnitude] where info must be numeric."""
+        if mode == "numeric":
+            return np.array([DIMENSIONS.index(self.dim), self.params["level"], self.params["magnitude"]], np.float64)
+        return dict(self.params)

@@ -1,0 +1,144 @@
+"""What a perturbation is: a dimension and a level, and the physical parameters a level
+draws for one episode.
+
+Levels 1-5 are bands of physical magnitude (degrees, metres, radians, pixels, RGB
+distance), each level's band starting where the one below ends, so the recorded
+``magnitude`` grows with the level in every draw. LIBERO-plus's levels are empirical
+(its authors' difficulty bins); these are not the same numbers, and the docs say so.
+
+| dimension | magnitude (the banded quantity) | also drawn |
+|---|---|---|
+| camera | static camera's orbit about its look-at point, degrees of azimuth in (5(L-1), 5L] | elevation within +-2L deg, distance x [1-0.04L, 1+0.04L] |
+| robot | norm of the initial arm-joint offset, radians in (0.1(L-1), 0.1L] | its direction (uniform on the sphere) |
+| language | words of the instruction replaced or reworded: L edits | which ones (the grammar in ``language.py``) |
+| light | relative change of every light's brightness in (0.1(L-1), 0.1L] | darker or brighter, the key light tilted up to 6L deg |
+| background | RGB distance (0-1 per channel) of the table's and floor's new colours in (0.1(L-1), 0.1L] | the colour direction |
+| noise | corruption strength of the static camera's image (see ``noise.py``) | the corruption: gaussian noise, gaussian blur or motion blur |
+| layout | shift of the task's whole layout, metres in (0.01(L-1), 0.01L] | its direction |
+
+Every draw comes from the episode's own stream (``PERTURB_STREAM``), independent of the
+env's, the expert's and the executor's: the same seed gives the same parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tfp_bench.protocol import PERTURB_STREAM
+
+DIMENSIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "background", "noise", "layout")
+LEVELS: tuple[int, ...] = (1, 2, 3, 4, 5)
+#: the dimensions that change what a camera sees (state-track agents are blind to them)
+IMAGE_DIMENSIONS: frozenset[str] = frozenset({"camera", "light", "background", "noise"})
+NOISE_KINDS: tuple[str, ...] = ("gaussian_noise", "gaussian_blur", "motion_blur")
+#: per noise kind: (unit, magnitude per level); gaussian noise is the pixel std as a
+#: fraction of 255, the blurs' sigma and length are in pixels at 128 px width (scaled to
+#: the image's width)
+NOISE_SCALE: dict[str, tuple[str, float]] = {"gaussian_noise": ("fraction of 255", 0.03),
+                                             "gaussian_blur": ("px at 128 px width", 0.6),
+                                             "motion_blur": ("px at 128 px width", 2.0)}
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """One perturbation condition.
+
+    Attributes:
+        dim: one of ``DIMENSIONS``.
+        level: one of ``LEVELS``.
+    """
+
+    dim: str
+    level: int
+
+    def __post_init__(self) -> None:
+        if self.dim not in DIMENSIONS:
+            raise ValueError(f"perturbation dimension must be one of {', '.join(DIMENSIONS)}, got {self.dim!r}")
+        if isinstance(self.level, bool) or not isinstance(self.level, (int, np.integer)) or self.level not in LEVELS:
+            raise ValueError(f"perturbation level must be an integer 1-5, got {self.level!r}")
+
+    @property
+    def name(self) -> str:
+        """``dim:level``, the form ``parse_perturbation`` reads."""
+        return f"{self.dim}:{int(self.level)}"
+
+    def rng(self, seed: int) -> np.random.Generator:
+        """The episode's perturbation stream (one per dimension, so two dimensions at one
+        seed draw independently)."""
+        ss = np.random.SeedSequence([int(seed), PERTURB_STREAM, DIMENSIONS.index(self.dim)])
+        return np.random.default_rng(ss)
+
+
+def parse_perturbation(value: Any) -> Perturbation | None:
+    """A ``Perturbation`` from ``"dim:level"`` (or a ``Perturbation``, or None for none).
+
+    Example:
+        >>> parse_perturbation("camera:3"), parse_perturbation(None)
+        (Perturbation(dim='camera', level=3), None)
+    """
+    if value is None or isinstance(value, Perturbation):
+        return value
+    if not isinstance(value, str) or value.count(":") != 1:
+        raise ValueError(f"perturbation must be 'DIM:LEVEL' with DIM one of {', '.join(DIMENSIONS)} and LEVEL "
+                         f"1-5 (for example 'noise:3'), or None; got {value!r}")
+    dim, level = value.split(":")
+    if not level.strip().isdigit():
+        raise ValueError(f"perturbation level must be an integer 1-5, got {level!r} in {value!r}")
+    return Perturbation(dim.strip(), int(level))
+
+
+def _band(rng: np.random.Generator, level: int, step: float) -> float:
+    """A magnitude uniform in (step (L-1), step L]."""
+    return float(step * (level - rng.uniform(0.0, 1.0)))
+
+
+def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.standard_normal(n)
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0) -> dict[str, Any]:
+    """The physical parameters of one episode (JSON-ready), ``dim``, ``level`` and
+    ``magnitude`` first. ``n_joints``: the arm's joint count (robot).
+
+    Example:
+        >>> rng = Perturbation("light", 2).rng(7)
+        >>> d = draw(Perturbation("light", 2), rng)
+        >>> d["dim"], 0.1 < d["magnitude"] <= 0.2, d["unit"]
+        ('light', True, 'relative brightness change')
+    """
+    L = int(p.level)
+    out: dict[str, Any] = {"dim": p.dim, "level": L}
+    if p.dim == "camera":
+        az = _band(rng, L, 5.0) * rng.choice([-1.0, 1.0])
+        out.update(magnitude=abs(az), unit="deg azimuth", azimuth_deg=az,
+                   elevation_deg=float(rng.uniform(-2.0 * L, 2.0 * L)),
+                   distance_scale=float(rng.uniform(1 - 0.04 * L, 1 + 0.04 * L)))
+    elif p.dim == "robot":
+        if n_joints < 1:
+            raise ValueError("the robot perturbation needs the arm's joint count")
+        r = _band(rng, L, 0.1)
+        out.update(magnitude=r, unit="rad (joint-offset norm)", direction=_unit(rng, n_joints).tolist())
+    elif p.dim == "language":
+        out.update(magnitude=L, unit="edits", edit_seed=int(rng.integers(2**31)))
+    elif p.dim == "light":
+        change = _band(rng, L, 0.1)
+        sign = float(rng.choice([-1.0, 1.0]))
+        out.update(magnitude=change, unit="relative brightness change", scale=1.0 + sign * change,
+                   tilt_deg=float(rng.uniform(0.0, 6.0 * L)), tilt_azimuth_deg=float(rng.uniform(0.0, 360.0)))
+    elif p.dim == "background":
+        d = _band(rng, L, 0.1)
+        out.update(magnitude=d, unit="RGB distance", directions=[_unit(rng, 3).tolist(), _unit(rng, 3).tolist()])
+    elif p.dim == "noise":
+        kind = NOISE_KINDS[int(rng.integers(len(NOISE_KINDS)))]
+        unit, step = NOISE_SCALE[kind]
+        out.update(magnitude=_band(rng, L, step), unit=unit, kind=kind,
+                   angle_deg=float(rng.uniform(0.0, 180.0)), frame_seed=int(rng.integers(2**31)))
+    elif p.dim == "layout":
+        s = _band(rng, L, 0.01)
+        a = float(rng.uniform(0.0, 2 * np.pi))
+        out.update(magnitude=s, unit="m (layout shift)", shift=[s * np.cos(a), s * np.sin(a)])
+    return out
