@@ -266,3 +266,35 @@ def test_the_collect_command_converts_hdf5_files_and_says_what_it_needs(tmp_path
     assert r.exit_code != 0 and "collect takes files only with --from-hdf5" in r.output
     r = runner.invoke(app, ["collect", "--env", OBJECT, "--from-hdf5", str(tmp_path / "none.hdf5")])
     assert r.exit_code != 0 and "no such file" in r.output and "Traceback" not in r.output
+
+
+def test_perturbations_apply_on_the_suite_and_a_clean_reset_undoes_them():
+    """One scene, every dimension the suites take: image dimensions leave the state alone
+    (camera and noise the wrist camera too), robot moves the arm, language only the
+    instruction; the same seed draws the same; a clean reset is the clean episode."""
+    seed = TEST_SEED_START + 3
+    clean = gym.make(OBJECT, task_id=0, obs_mode="state+rgb", image_size=(48, 48))
+    c, _ = clean.reset(seed=seed)
+    clean.close()
+    env = gym.make(OBJECT, task_id=0, obs_mode="state+rgb", image_size=(48, 48), perturbation="camera:4")
+    for dim in ("camera", "light", "noise", "robot", "language", "background"):
+        o, info = env.reset(seed=seed, options={"perturbation": f"{dim}:5"})
+        p = info["perturbation"]
+        assert (p["dim"], p["level"]) == (dim, 5) and 0 < p["magnitude"]
+        o2, info2 = env.reset(seed=seed, options={"perturbation": f"{dim}:5"})
+        assert info2["perturbation"] == p and np.array_equal(o2["front_rgb"], o["front_rgb"])
+        assert (o["instruction"] != c["instruction"]) == (dim == "language")
+        if dim in ("camera", "light", "noise", "background"):
+            assert np.array_equal(o["proprio"], c["proprio"]) and np.array_equal(o["objects"], c["objects"])
+            assert not np.array_equal(o["front_rgb"], c["front_rgb"])
+        if dim in ("camera", "noise"):
+            assert np.array_equal(o["wrist_rgb"], c["wrist_rgb"])
+        if dim == "robot":
+            assert p["applied_rad"] > 0.3 and not np.allclose(o["proprio"], c["proprio"], atol=0.02)
+    o, info = env.reset(seed=seed, options={"perturbation": None})
+    assert "perturbation" not in info
+    for key in c:
+        assert np.array_equal(np.asarray(o[key]), np.asarray(c[key])), key
+    with pytest.raises(ValueError, match="layout"):
+        env.reset(seed=seed, options={"perturbation": "layout:1"})
+    env.close()

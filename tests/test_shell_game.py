@@ -301,3 +301,24 @@ def test_oracle_through_the_adaptive_executor(tmp_path):
     assert doc["summary"]["successes"] >= 98
     cvs = [e["dt_cv"] for e in doc["episodes"]]
     assert sum(cv > 0 for cv in cvs) >= 90     # irregular query intervals in nearly every episode
+
+
+def test_perturbations_camera_language_and_noise_apply_and_a_clean_reset_undoes_them():
+    seed = 1_000_003
+    clean = gym.make("TFP/ShellGameTouch-v0", obs_mode="rgb")
+    c, _ = clean.reset(seed=seed)
+    clean.close()
+    env = gym.make("TFP/ShellGameTouch-v0", obs_mode="rgb", perturbation="noise:3")
+    for dim in ("camera", "noise", "language"):
+        o, info = env.reset(seed=seed, options={"perturbation": f"{dim}:4"})
+        assert info["perturbation"]["dim"] == dim
+        assert np.array_equal(o["hand_rgb"], c["hand_rgb"])   # the static camera only
+        assert np.array_equal(o["base_rgb"], c["base_rgb"]) == (dim == "language")
+        assert (o["instruction"] != c["instruction"]) == (dim == "language")
+        assert np.array_equal(o["proprio"], c["proprio"])
+    o, info = env.reset(seed=seed, options={"perturbation": None})
+    assert "perturbation" not in info and all(np.array_equal(np.asarray(o[k]), np.asarray(c[k])) for k in c)
+    for dim in ("light", "background", "robot", "layout"):
+        with pytest.raises(ValueError, match=f"{dim} perturbation is not available on ShellGameTouch"):
+            env.reset(seed=seed, options={"perturbation": f"{dim}:1"})
+    env.close()

@@ -26,6 +26,8 @@ from ..inputs import check_options, check_seed, is_int
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
+from ..perturbation import EpisodePerturbation, parse_perturbation
+from ..perturbation.mujoco_edits import ModelEdits
 from .geometry import body_aabb, free_joint
 from .premise import REST_SPEED
 from .suites import (INIT_STATES_PER_TASK, MAX_SETTLE_STEPS, RESEAT, TASKS_PER_SUITE, WAIT_ACTION, WAIT_STEPS,
@@ -197,7 +199,7 @@ class LiberoEnv(gym.Env):
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
                  info: str = "readable", task_id: int | None = None, image_size: tuple[int, int] = (128, 128),
-                 fixes: bool = True, max_task_envs: int = 2, suite: str | None = None) -> None:
+                 fixes: bool = True, max_task_envs: int = 2, suite: str | None = None, perturbation: Any = None) -> None:
         self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
         self.info_mode = check_choice("info", info, INFO_MODES)
         if obs_mode not in OBS_MODES:
@@ -222,6 +224,12 @@ class LiberoEnv(gym.Env):
             obs["instruction"] = entry
         self.observation_space = spaces.Dict(obs)
         self._envs: dict[int, Any] = {}
+        #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
+        #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
+        self.perturbation = _check_perturbation(parse_perturbation(perturbation))
+        self._perturbed = EpisodePerturbation.none()
+        self._edits: dict[int, ModelEdits] = {}
+        self._instruction: str | None = None
         self.task: LiberoTask = self.tasks[task_id or 0]
         self.init_state: int = -1
         self.settle_steps = 0
@@ -230,7 +238,8 @@ class LiberoEnv(gym.Env):
     # ------------------------------------------------------------------ API
     @property
     def instruction(self) -> str:
-        return self.task.language
+        """The task's language (paraphrased in an episode under the language perturbation)."""
+        return self._instruction or self.task.language
 
     @property
     def sim_env(self):
@@ -241,7 +250,10 @@ class LiberoEnv(gym.Env):
         """Options: ``init_state`` (0-49) runs that stored init state of the seed's task.
         ``seed`` is None or an integer in [0, 2**32), as on every tfp-bench env."""
         seed = check_seed(seed)
-        options = check_options(options, type(self).__name__, ("init_state",))
+        options = check_options(options, type(self).__name__, ("init_state", "perturbation"))
+        perturbation = self.perturbation
+        if "perturbation" in options:
+            perturbation = _check_perturbation(parse_perturbation(options["perturbation"]))
         k_opt = options.get("init_state")
         if k_opt is not None and not (is_int(k_opt) and 0 <= k_opt < INIT_STATES_PER_TASK):
             raise ValueError(f"reset option init_state must be an integer 0-{INIT_STATES_PER_TASK - 1}, got {k_opt!r}")
@@ -260,10 +272,54 @@ class LiberoEnv(gym.Env):
             raw = env.reset()
             if k is not None:
                 raw = env.set_init_state(self.task.init_states[k])
+            pert = self._perturb(task_id, env.env, perturbation, seed)
             raw = self._settle(env)
         finally:
             np.random.set_state(saved)
-        return self._observation(raw), self._info()
+        info = self._info()
+        if pert.dim is not None:
+            info["perturbation"] = pert.info(self.info_mode)
+        return self._observation(raw), info
+
+    def _perturb(self, task_id: int, e: Any, perturbation: Any, seed: int) -> EpisodePerturbation:
+        """Restore the task's model to its nominal values, then apply the episode's
+        perturbation (before the wait steps, so the scene settles under it)."""
+        pert = self._perturbed = EpisodePerturbation.draw(perturbation, seed, n_joints=7)
+        edits = self._edits.get(task_id)
+        if edits is None and perturbation is not None:
+            edits = self._edits[task_id] = _model_edits(e)
+        if edits is not None:
+            edits.restore()
+            pert.record(edits.apply(pert.params))
+        if pert.dim == "robot":
+            self._perturb_robot(e, pert)
+        self._instruction = pert.instruction(self.task.language) if pert.dim == "language" else None
+        e.sim.forward()
+        return pert
+
+    def _perturb_robot(self, e: Any, pert: EpisodePerturbation) -> None:
+        """The arm's joints offset by the drawn radius along the drawn direction (the other
+        way, then half as far, until they are in range and the robot touches nothing), and
+        OSC's nullspace posture set to them (else it pulls the arm back)."""
+        robot = e.robots[0]
+        idx = np.asarray(robot._ref_joint_pos_indexes)
+        m, d = e.sim.model._model, e.sim.data._data
+        q0 = d.qpos[idx].copy()
+        lo, hi = m.jnt_range[robot._ref_joint_indexes].T
+        r, u = pert.params["magnitude"], np.asarray(pert.params["direction"])
+        q = q0
+        for k in range(12):
+            cand = q0 + (r / 2 ** (k // 2)) * u * (1 if k % 2 == 0 else -1)
+            d.qpos[idx] = cand
+            e.sim.forward()
+            if (cand > lo).all() and (cand < hi).all() and not _robot_in_contact(e):
+                q = cand
+                break
+        d.qpos[idx] = q
+        d.qvel[robot._ref_joint_vel_indexes] = 0.0
+        e.sim.forward()
+        robot.controller.update_initial_joints(q)
+        pert.record({"applied_rad": float(np.linalg.norm(q - q0))})
 
     def reset_to_state(self, task_id: int, state: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start task ``task_id`` from a flattened MuJoCo state ``[time, qpos, qvel]`` (a
@@ -285,6 +341,7 @@ class LiberoEnv(gym.Env):
             np.random.seed(0)
             _restore_grippers(env.env)
             env.reset()
+            self._perturb(task_id, env.env, None, 0)   # a replay runs the clean scene
             raw = env.set_init_state(state)
         finally:
             np.random.set_state(saved)
@@ -401,6 +458,8 @@ class LiberoEnv(gym.Env):
             out["objects"] = rows
         for key, cam in self.cameras.items():
             out[key] = np.ascontiguousarray(raw[f"{cam}_image"][::-1, ::-1])
+        if "front_rgb" in out:   # the noise dimension corrupts the static camera only
+            out["front_rgb"] = self._perturbed.corrupt(out["front_rgb"])
         if self.instruction_mode != "none":
             out["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
         return out
@@ -418,6 +477,60 @@ class LiberoEnv(gym.Env):
             info["failure_tag"] = failure_code(tag)
             check_numeric_info(info, type(self).__name__)
         return info
+
+
+def _check_perturbation(p):
+    if p is not None and p.dim == "layout":
+        raise ValueError("the layout perturbation is not available on the LIBERO suites yet (moving objects "
+                         "rigidly would push them into the cabinets and drawers they stand in); the other six "
+                         "dimensions apply")
+    return p
+
+
+#: the surfaces the background dimension recolours, the first of each group the scene has
+#: (tabletop scenes: the table and the walls; floor scenes: the floor and the walls)
+SURFACES = (("table_texture", "table_mat", "floorplane"), ("walls_mat", "wall_mat", "floorplane"))
+
+
+def _model_edits(e: Any) -> ModelEdits:
+    """The model edits of a LIBERO scene: ``agentview`` orbits the point of its optical
+    axis nearest the task's objects."""
+    import mujoco
+
+    m = e.sim.model._model
+    names = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MATERIAL, i) for i in range(m.nmat)}
+    mats = []
+    for group in SURFACES:
+        found = next((n for n in group if n in names and n not in mats), None)
+        if found is not None:
+            mats.append(found)
+    cam = m.camera("agentview").id
+    pos = m.cam_pos[cam].copy()
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.cam_quat[cam])
+    axis = -rot.reshape(3, 3)[:, 2]          # a camera looks down its -z axis
+    centre = np.mean([e.sim.data.body_xpos[b] for b in e.obj_body_id.values()], axis=0)
+    pivot = pos + axis * max(float((centre - pos) @ axis), 0.1)
+    return ModelEdits(m, "agentview", pivot, tuple(mats))
+
+
+def _robot_in_contact(e: Any) -> bool:
+    """Whether a robot geom touches anything but the robot (after ``sim.forward``)."""
+    import mujoco
+
+    m, d = e.sim.model._model, e.sim.data._data
+    def body(g: int) -> str:
+        return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) or ""
+
+    def arm(name: str) -> bool:   # the moving links and the hand (the pedestal stands on the floor)
+        return name.startswith(("robot0_link", "robot0_right_hand", "gripper"))
+
+    robotish = ("robot", "gripper", "mount")
+    for c in d.contact[:d.ncon]:
+        a, b = body(c.geom1), body(c.geom2)
+        if c.dist < 0 and ((arm(a) and not b.startswith(robotish)) or (arm(b) and not a.startswith(robotish))):
+            return True
+    return False
 
 
 class LiberoSpatialEnv(LiberoEnv):

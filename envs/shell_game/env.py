@@ -28,6 +28,7 @@ import torch
 from gymnasium import spaces
 
 from ..inputs import check_options, check_seed, is_int
+from ..perturbation import EpisodePerturbation, parse_perturbation
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
@@ -176,7 +177,7 @@ class ShellGameTouchEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
-                 info: str = "readable", **config: Any) -> None:
+                 info: str = "readable", perturbation: Any = None, **config: Any) -> None:
         self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
         self.info_mode = check_choice("info", info, INFO_MODES)
         if obs_mode not in OBS_MODES:
@@ -188,7 +189,12 @@ class ShellGameTouchEnv(gym.Env):
         require_vulkan()
         from .task import INSTRUCTION, ShellGameTouchTask
 
-        self.instruction = INSTRUCTION
+        self.instruction = self._task_instruction = INSTRUCTION
+        #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
+        #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
+        self.perturbation = _check_perturbation(parse_perturbation(perturbation))
+        self._perturbed = EpisodePerturbation.none()
+        self._camera_pose: np.ndarray | None = None
         self.cameras = {k: v for k, v in CAMERAS.items()
                         if "rgb" in obs_mode and (k != "hand_rgb" or self.config.robot_uids == "panda_wristcam")}
         self.task = ShellGameTouchTask(
@@ -217,7 +223,11 @@ class ShellGameTouchEnv(gym.Env):
         # Seeds and options follow the rule of every tfp-bench env (``envs/inputs.py``),
         # checked before any work.
         seed = check_seed(seed)
-        options = check_options(options, "ShellGameTouchEnv", ("ball_mug",))
+        options = check_options(options, "ShellGameTouchEnv", ("ball_mug", "perturbation"))
+        perturbation = self.perturbation
+        if "perturbation" in options:
+            options = dict(options)
+            perturbation = _check_perturbation(parse_perturbation(options.pop("perturbation")))
         mug = options.get("ball_mug")
         if mug is not None and not (is_int(mug) and 0 <= mug <= 2):
             raise ValueError(f"reset option ball_mug must be an integer 0, 1 or 2 (left, centre, right), "
@@ -225,10 +235,33 @@ class ShellGameTouchEnv(gym.Env):
         super().reset(seed=seed)
         if seed is None:
             seed = int(self.np_random.integers(2**31 - 1))
+        self._perturbed = pert = EpisodePerturbation.draw(perturbation, seed)
+        self.instruction = pert.instruction(self._task_instruction)
         raw, info = self.task.reset(seed=int(seed), options=options)
+        if self._pose_camera(pert):   # ManiSkill's reset puts the sensors back; the first frame again, orbited
+            raw = self.task.get_obs()
         info = self._info(info)
         self._last_info = info
+        if pert.dim is not None:
+            info = {**info, "perturbation": pert.info(self.info_mode)}
         return self._observation(raw), info
+
+    def _pose_camera(self, pert: EpisodePerturbation) -> bool:
+        """Under the camera dimension, the static camera orbited (after ManiSkill's reset,
+        which puts it back at its nominal pose); whether it was."""
+        if "base_rgb" not in self.cameras or pert.dim != "camera":
+            return False
+        import sapien
+
+        from .camera_pose import orbit
+
+        cam = self.task.scene.sensors["base_camera"].camera
+        if self._camera_pose is None:
+            self._camera_pose = cam.get_local_pose().raw_pose[0].cpu().numpy().astype(np.float64)
+        pose = orbit(self._camera_pose, pert.params)
+        pert.record({"camera_pos": pose[:3].round(4).tolist()})
+        cam.set_local_pose(sapien.Pose(p=pose[:3].tolist(), q=pose[3:].tolist()))
+        return True
 
     def step(self, action: Any):
         act = validate_box_action(action, self.action_space)
@@ -286,6 +319,8 @@ class ShellGameTouchEnv(gym.Env):
             out["ball_visible"] = _np(extra["ball_visible"])[0].astype(np.float32)
         for key, cam in self.cameras.items():
             out[key] = _np(raw["sensor_data"][cam]["rgb"])[0].astype(np.uint8)
+        if "base_rgb" in out:   # the noise dimension corrupts the static camera only
+            out["base_rgb"] = self._perturbed.corrupt(out["base_rgb"])
         if self.instruction_mode != "none":
             out["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
         return out
@@ -307,6 +342,20 @@ class ShellGameTouchEnv(gym.Env):
             info["failure_tag"] = failure_code(tag)
             check_numeric_info(info, type(self).__name__)
         return info
+
+
+#: the dimensions ShellGameTouch takes. Light and background are not among them: the
+#: cameras render with ManiSkill's minimal shader, which ignores the scene's lights (their
+#: colours change nothing in the image); robot and layout need ManiSkill's episode
+#: initialisation changed (not yet)
+PERTURBATIONS: tuple[str, ...] = ("camera", "language", "noise")
+
+
+def _check_perturbation(p):
+    if p is not None and p.dim not in PERTURBATIONS:
+        raise ValueError(f"the {p.dim} perturbation is not available on ShellGameTouch yet; it takes "
+                         f"{', '.join(PERTURBATIONS)} (the A1 tasks take all seven, the LIBERO suites all but layout)")
+    return p
 
 
 def _np(x: Any) -> np.ndarray:
