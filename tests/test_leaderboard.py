@@ -456,3 +456,35 @@ def test_load_verified_is_tolerant(tmp_path):
                                                                 "other.json": {"file_sha256": 5}}}))
     with pytest.warns(LeaderboardWarning, match="verified mark of 'other.json' ignored: file_sha256: expected"):
         assert list(load_verified(root)) == ["state/TFP_ObjectSwap-v0/" + dest.name]
+
+
+def _perturbed(doc: dict, name: str) -> dict:
+    dim, level = name.split(":")
+    doc = json.loads(json.dumps(doc))
+    doc["perturbation"] = name
+    for e in doc["episodes"]:
+        e["perturbation"] = {"dim": dim, "level": int(level), "magnitude": 0.1 * int(level)}
+    return doc
+
+
+def test_perturbed_entries_sit_apart_and_render_the_robustness_view(tmp_path):
+    from tfp_bench.robustness import robustness
+
+    root = tmp_path / "lb"
+    submit(put(tmp_path, make_doc(80)), root)
+    for name, wins in (("noise:1", 70), ("noise:5", 40), ("light:3", 60)):
+        dest = submit(put(tmp_path, _perturbed(make_doc(wins), name), f"{name}.json"), root)
+        assert dest.parent.name == "perturbed"
+    assert len(load_entries(root)) == 1   # the clean table holds the clean entry only
+    (agent,) = robustness(root)[("state", "TFP/ObjectSwap-v0")]
+    assert agent.clean == (80, 100) and agent.pooled() == (170, 300) and agent.pooled("noise") == (110, 200)
+    assert agent.mean_over_dimensions() == pytest.approx((55.0 + 60.0) / 2)
+    md = leaderboard.render_markdown(root)
+    assert "# Robustness" in md and "| 57.5 | 22.5 |" in md
+    rows = [r for r in table_rows(md) if len(r) > 1 and r[1] == "noise"]
+    assert rows and rows[0][2].startswith("70.0 [") and rows[0][4].startswith("40.0 [")
+    # a results file whose episodes were drawn under another condition is refused
+    bad = _perturbed(make_doc(50), "noise:2")
+    bad["episodes"][3]["perturbation"]["level"] = 3
+    with pytest.raises(SubmissionError, match="perturbation"):
+        submit(put(tmp_path, bad, "bad.json"), root)

@@ -466,7 +466,9 @@ def render_markdown(root: Path = DEFAULT_DIR) -> str:
                       "|---|---|---|---|---|---|---|---|---|"]
             lines += [_md_row(r) for r in rows]
             lines.append("")
-    return "\n".join(lines)
+    from tfp_bench.robustness import render_robustness_markdown
+
+    return "\n".join(lines + render_robustness_markdown(root))
 
 
 def _html_label(r: dict[str, Any]) -> str:

@@ -7,6 +7,8 @@ the same blur on a 64 px and a 256 px camera.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .spec import NOISE_KINDS
@@ -42,21 +44,30 @@ def corrupt(images: np.ndarray, kind: str, magnitude: float, angle_deg: float = 
     return np.clip(np.rint(x), 0, 255).astype(np.uint8)
 
 
-def _blur_axis(x: np.ndarray, sigma: float, axis: int) -> np.ndarray:
-    """Gaussian blur along one image axis, edges repeated."""
-    if sigma <= 1e-3:
-        return x
+@lru_cache(maxsize=32)
+def _blur_matrix(n: int, sigma: float) -> np.ndarray:
+    """(n, n) float32 matrix of a 1-D gaussian blur with edges repeated: row i holds the
+    weights of the pixels that output pixel i averages."""
     r = max(1, int(np.ceil(3 * sigma)))
     w = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    w = (w / w.sum()).astype(np.float32)
-    n = x.shape[axis]
-    pad = [(0, 0)] * x.ndim
-    pad[axis] = (r, r)
-    xp = np.pad(x, pad, mode="edge")
-    out = np.zeros_like(x)
-    for i, wi in enumerate(w):
-        out += wi * np.take(xp, np.arange(i, i + n), axis=axis)
-    return out
+    w /= w.sum()
+    k = np.zeros((n, n), np.float64)
+    rows = np.arange(n)
+    for off, wi in zip(range(-r, r + 1), w):
+        np.add.at(k, (rows, np.clip(rows + off, 0, n - 1)), wi)
+    return k.astype(np.float32)
+
+
+def _blur_axis(x: np.ndarray, sigma: float, axis: int) -> np.ndarray:
+    """Gaussian blur along image axis -3 (rows) or -2 (columns), edges repeated, as one
+    matrix product (BLAS: the cost does not grow with sigma)."""
+    if sigma <= 1e-3:
+        return x
+    moved = np.moveaxis(x, axis, -3)                      # (..., N, M, 3)
+    n = moved.shape[-3]
+    flat = moved.reshape(*moved.shape[:-3], n, -1)
+    out = (_blur_matrix(n, round(float(sigma), 6)) @ flat).reshape(moved.shape)
+    return np.moveaxis(out, -3, axis)
 
 
 def _motion(x: np.ndarray, length: float, angle: float) -> np.ndarray:
@@ -68,14 +79,16 @@ def _motion(x: np.ndarray, length: float, angle: float) -> np.ndarray:
     h, w = x.shape[-3], x.shape[-2]
     r = int(np.ceil(length / 2)) + 1
     xp = np.pad(x, [(0, 0)] * (x.ndim - 3) + [(r, r), (r, r), (0, 0)], mode="edge")
-    out = np.zeros_like(x)
+    weights: dict[tuple[int, int], float] = {}   # integer offset -> weight (the bilinear taps, merged)
     for t in np.linspace(-length / 2, length / 2, k):
         dy, dx = t * np.sin(angle), t * np.cos(angle)
         y0, x0 = int(np.floor(dy)), int(np.floor(dx))
-        fy, fx = np.float32(dy - y0), np.float32(dx - x0)
+        fy, fx = dy - y0, dx - x0
         for oy, wy in ((0, 1 - fy), (1, fy)):
             for ox, wx in ((0, 1 - fx), (1, fx)):
                 if wy * wx > 0:
-                    ys, xs = r + y0 + oy, r + x0 + ox
-                    out += (wy * wx) * xp[..., ys:ys + h, xs:xs + w, :]
-    return out / k
+                    weights[(y0 + oy, x0 + ox)] = weights.get((y0 + oy, x0 + ox), 0.0) + wy * wx / k
+    out = np.zeros_like(x)
+    for (oy, ox), wt in weights.items():
+        out += np.float32(wt) * xp[..., r + oy:r + oy + h, r + ox:r + ox + w, :]
+    return out
