@@ -126,3 +126,23 @@ def test_the_defaults_are_the_newcomer_run():
     assert (DEFAULT_ENV, DEFAULT_BUDGET, EXEC.schedule, EVAL_EPISODES) == (
         "TFP/OccludedIntercept-v0", "standard", "adaptive", 100)
     assert (get_budget(DEFAULT_BUDGET).demos, get_budget(DEFAULT_BUDGET).steps) == (200, 10000)
+
+
+def test_eval_sweeps_perturbations_one_run_folder_each(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["eval", "--agent", "oracle", "--env", "TFP/ObjectSwap-v1", "--episodes", "1",
+                            "--perturb", "language:1,robot:2", "--perturb", "language:1"])
+    assert r.exit_code == 0, r.output
+    runs = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert runs == ["oracle__TFP_ObjectSwap-v1__state__adaptive__language-1",
+                    "oracle__TFP_ObjectSwap-v1__state__adaptive__robot-2"]
+    doc = json.loads((tmp_path / "runs" / runs[1] / "results.json").read_text())
+    assert doc["perturbation"] == "robot:2" and doc["episodes"][0]["perturbation"]["dim"] == "robot"
+
+
+@pytest.mark.parametrize("bad, says", [("fog:1", "camera, robot"), ("noise:9", "1-5"), ("noise", "DIM:LEVEL")])
+def test_a_bad_perturb_flag_is_a_clear_error_before_any_work(bad, says, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["eval", "--agent", "oracle", "--env", "TFP/ObjectSwap-v1", "--perturb", bad])
+    assert r.exit_code != 0 and "--perturb" in r.output and says in r.output
+    assert not (tmp_path / "runs").exists()
