@@ -35,7 +35,7 @@ from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric
                       instruction_entry, instruction_entry_space, validate_box_action)
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
 from .ee_control import CONTROL_MODES, EEController, ee_action_space, tcp_yaw
-from ..perturbation import EpisodePerturbation, parse_perturbation
+from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
 from ..perturbation.mujoco_edits import ModelEdits
 from .scene import FRONT_CAMERA_TARGET, HOME_QPOS, build_scene_xml
 
@@ -311,7 +311,8 @@ class A1TaskEnv(gym.Env):
         cannot be shifted leaves this raising."""
         raise NotImplementedError
 
-    def _check_perturbation(self, p):
+    def _check_perturbation(self, p: Perturbation | None) -> Perturbation | None:
+        """``p``, or ValueError when this task cannot take it."""
         if p is not None and p.dim == "layout" and type(self)._shift_layout is A1TaskEnv._shift_layout:
             raise ValueError(f"{type(self).__name__} does not support the layout perturbation (its layout is "
                              f"part of the task's timing); the other dimensions apply")

@@ -26,7 +26,7 @@ from ..inputs import check_options, check_seed, is_int
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
-from ..perturbation import EpisodePerturbation, parse_perturbation
+from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
 from ..perturbation.mujoco_edits import ModelEdits
 from .geometry import body_aabb, free_joint
 from .premise import REST_SPEED
@@ -479,7 +479,8 @@ class LiberoEnv(gym.Env):
         return info
 
 
-def _check_perturbation(p):
+def _check_perturbation(p: Perturbation | None) -> Perturbation | None:
+    """``p``, or ValueError when these envs cannot take it."""
     if p is not None and p.dim == "layout":
         raise ValueError("the layout perturbation is not available on the LIBERO suites yet (moving objects "
                          "rigidly would push them into the cabinets and drawers they stand in); the other six "

@@ -28,7 +28,7 @@ import torch
 from gymnasium import spaces
 
 from ..inputs import check_options, check_seed, is_int
-from ..perturbation import EpisodePerturbation, parse_perturbation
+from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
@@ -351,7 +351,8 @@ class ShellGameTouchEnv(gym.Env):
 PERTURBATIONS: tuple[str, ...] = ("camera", "language", "noise")
 
 
-def _check_perturbation(p):
+def _check_perturbation(p: Perturbation | None) -> Perturbation | None:
+    """``p``, or ValueError when these envs cannot take it."""
     if p is not None and p.dim not in PERTURBATIONS:
         raise ValueError(f"the {p.dim} perturbation is not available on ShellGameTouch yet; it takes "
                          f"{', '.join(PERTURBATIONS)} (the A1 tasks take all seven, the LIBERO suites all but layout)")
