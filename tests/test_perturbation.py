@@ -215,6 +215,10 @@ def test_an_evaluation_under_a_perturbation_records_it_per_episode(tmp_path):
     # the same folder refuses to continue as another condition
     with pytest.raises(ValueError, match="perturbation"):
         evaluate(EvalConfig(env_id=SWAP, agent="oracle", episodes=2, perturbation="language:3"), tmp_path / "run")
+    # verify re-runs the entry under its perturbation and finds the same episodes
+    from tfp_bench.verify import verify
+
+    assert verify(doc, [doc["seeds"][1]]).mismatches == {}
     broken = json.loads(json.dumps(doc))
     broken["episodes"][1]["perturbation"]["level"] = 4
     assert any("perturbation" in p for p in validate_results(broken, min_episodes=2))

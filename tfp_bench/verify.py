@@ -98,7 +98,8 @@ def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Pa
     if unknown:
         raise VerificationError(f"seeds {unknown} are not in the file")
     executor = ExecutorConfig(**doc["executor"]["params"])
-    session = Session.build(doc["env"]["id"], doc["track"], name, executor, options)
+    # a perturbed entry is re-run under its perturbation (each episode's draw is compared too)
+    session = Session.build(doc["env"]["id"], doc["track"], name, executor, options, doc.get("perturbation"))
     try:
         if config_hash(session.agent.config()) != doc["agent"]["config_hash"]:
             raise VerificationError(f"agent {name!r} as built here has config hash "
@@ -110,7 +111,8 @@ def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Pa
         out = Verification(seeds=list(seeds), checkpoint=None if path is None else str(path), commit=code_version())
         for s in seeds:
             record, _ = session.run_episode(s)
-            diff = {k: (by_seed[s].get(k), record[k]) for k in COMPARED if by_seed[s].get(k) != record[k]}
+            keys = COMPARED + (("perturbation",) if "perturbation" in by_seed[s] else ())
+            diff = {k: (by_seed[s].get(k), record.get(k)) for k in keys if by_seed[s].get(k) != record.get(k)}
             if diff:
                 out.mismatches[s] = diff
             if on_episode is not None:
