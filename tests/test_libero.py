@@ -277,7 +277,7 @@ def test_perturbations_apply_on_the_suite_and_a_clean_reset_undoes_them():
     c, _ = clean.reset(seed=seed)
     clean.close()
     env = gym.make(OBJECT, task_id=0, obs_mode="state+rgb", image_size=(48, 48), perturbation="camera:4")
-    for dim in ("camera", "light", "noise", "robot", "language", "background"):
+    for dim in ("camera", "light", "noise", "robot", "language", "background", "layout"):
         o, info = env.reset(seed=seed, options={"perturbation": f"{dim}:5"})
         p = info["perturbation"]
         assert (p["dim"], p["level"]) == (dim, 5) and 0 < p["magnitude"]
@@ -291,10 +291,14 @@ def test_perturbations_apply_on_the_suite_and_a_clean_reset_undoes_them():
             assert np.array_equal(o["wrist_rgb"], c["wrist_rgb"])
         if dim == "robot":
             assert p["applied_rad"] > 0.3 and not np.allclose(o["proprio"], c["proprio"], atol=0.02)
+        if dim == "layout":   # objects and fixtures (basket included) shifted together, at rest
+            shift = np.asarray(p["shift"])
+            assert 0.04 < np.linalg.norm(shift) <= 0.05 and info["settle_steps"] < 50
+            moved = o["objects"][:, :2] - c["objects"][:, :2]
+            rows = c["objects"][:, 7] > 0
+            assert np.allclose(moved[rows], shift, atol=5e-3)
     o, info = env.reset(seed=seed, options={"perturbation": None})
     assert "perturbation" not in info
     for key in c:
         assert np.array_equal(np.asarray(o[key]), np.asarray(c[key])), key
-    with pytest.raises(ValueError, match="layout"):
-        env.reset(seed=seed, options={"perturbation": "layout:1"})
     env.close()

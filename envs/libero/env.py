@@ -293,6 +293,13 @@ class LiberoEnv(gym.Env):
             pert.record(edits.apply(pert.params))
         if pert.dim == "robot":
             self._perturb_robot(e, pert)
+        if pert.dim == "layout":   # the fixtures moved by the edits above, the objects here
+            for name in self.task.movable():
+                try:
+                    qa, _ = free_joint(e, name)
+                except ValueError:
+                    continue
+                e.sim.data.qpos[qa:qa + 2] += np.asarray(pert.params["shift"])
         self._instruction = pert.instruction(self.task.language) if pert.dim == "language" else None
         e.sim.forward()
         return pert
@@ -480,11 +487,7 @@ class LiberoEnv(gym.Env):
 
 
 def _check_perturbation(p: Perturbation | None) -> Perturbation | None:
-    """``p``, or ValueError when these envs cannot take it."""
-    if p is not None and p.dim == "layout":
-        raise ValueError("the layout perturbation is not available on the LIBERO suites yet (moving objects "
-                         "rigidly would push them into the cabinets and drawers they stand in); the other six "
-                         "dimensions apply")
+    """``p`` (every dimension applies on the suites)."""
     return p
 
 
@@ -512,7 +515,8 @@ def _model_edits(e: Any) -> ModelEdits:
     axis = -rot.reshape(3, 3)[:, 2]          # a camera looks down its -z axis
     centre = np.mean([e.sim.data.body_xpos[b] for b in e.obj_body_id.values()], axis=0)
     pivot = pos + axis * max(float((centre - pos) @ axis), 0.1)
-    return ModelEdits(m, "agentview", pivot, tuple(mats))
+    fixed = tuple(int(b) for b in e.obj_body_id.values() if int(m.body_parentid[b]) == 0 and int(m.body_jntnum[b]) == 0)
+    return ModelEdits(m, "agentview", pivot, tuple(mats), fixed)
 
 
 def _robot_in_contact(e: Any) -> bool:

@@ -43,9 +43,12 @@ class ModelEdits:
         pivot: (3,) world point the camera orbits (where it looks).
         materials: the names of the surfaces the background dimension recolours (first
             the table, then the walls or floor).
+        bodies: ids of fixed bodies (children of the world) the layout dimension shifts
+            by editing their ``body_pos`` (free bodies are moved in the state instead).
     """
 
-    def __init__(self, model: mujoco.MjModel, camera: str, pivot: np.ndarray, materials: tuple[str, ...]) -> None:
+    def __init__(self, model: mujoco.MjModel, camera: str, pivot: np.ndarray, materials: tuple[str, ...],
+                 bodies: tuple[int, ...] = ()) -> None:
         self.model = model
         self.cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if self.cam < 0:
@@ -56,11 +59,16 @@ class ModelEdits:
         if int(model.cam_bodyid[self.cam]) != 0:
             raise ValueError(f"camera {camera!r} is not fixed in the world frame")
         self.pivot = np.asarray(pivot, np.float64)
+        bad = [b for b in bodies if int(model.body_parentid[b]) != 0 or int(model.body_jntnum[b]) != 0]
+        if bad:
+            raise ValueError(f"bodies {bad} are not fixed children of the world")
+        self.bodies = list(bodies)
         self._nominal = {"cam_pos": model.cam_pos[self.cam].copy(), "cam_quat": model.cam_quat[self.cam].copy(),
                          "light_diffuse": model.light_diffuse.copy(), "light_specular": model.light_specular.copy(),
                          "light_dir": model.light_dir.copy(), "mat_rgba": model.mat_rgba[self.mats].copy(),
                          "head_diffuse": model.vis.headlight.diffuse.copy(),
-                         "head_ambient": model.vis.headlight.ambient.copy()}
+                         "head_ambient": model.vis.headlight.ambient.copy(),
+                         "body_pos": model.body_pos[self.bodies].copy()}
 
     def restore(self) -> None:
         """Every edited field back to its value when the model was built."""
@@ -69,6 +77,7 @@ class ModelEdits:
         m.light_diffuse[:], m.light_specular[:], m.light_dir[:] = n["light_diffuse"], n["light_specular"], n["light_dir"]
         m.mat_rgba[self.mats] = n["mat_rgba"]
         m.vis.headlight.diffuse[:], m.vis.headlight.ambient[:] = n["head_diffuse"], n["head_ambient"]
+        m.body_pos[self.bodies] = n["body_pos"]
 
     def apply(self, params: dict[str, Any]) -> dict[str, Any]:
         """Write the episode's ``params`` (``spec.draw``) of an image dimension; returns what
@@ -109,4 +118,6 @@ class ModelEdits:
                 m.mat_rgba[mat, :3] = rgb
                 colours.append(rgb.round(4).tolist())
             return {"colours": colours}
+        if dim == "layout" and self.bodies:
+            m.body_pos[self.bodies, :2] += np.asarray(params["shift"])
         return {}

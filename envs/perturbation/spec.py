@@ -140,5 +140,5 @@ def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0) -> dict[s
     elif p.dim == "layout":
         s = _band(rng, L, 0.01)
         a = float(rng.uniform(0.0, 2 * np.pi))
-        out.update(magnitude=s, unit="m (layout shift)", shift=[s * np.cos(a), s * np.sin(a)])
+        out.update(magnitude=s, unit="m (layout shift)", shift=[float(s * np.cos(a)), float(s * np.sin(a))])
     return out

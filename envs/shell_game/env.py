@@ -355,7 +355,7 @@ def _check_perturbation(p: Perturbation | None) -> Perturbation | None:
     """``p``, or ValueError when these envs cannot take it."""
     if p is not None and p.dim not in PERTURBATIONS:
         raise ValueError(f"the {p.dim} perturbation is not available on ShellGameTouch yet; it takes "
-                         f"{', '.join(PERTURBATIONS)} (the A1 tasks take all seven, the LIBERO suites all but layout)")
+                         f"{', '.join(PERTURBATIONS)} (the A1 tasks and the LIBERO suites take all seven)")
     return p
 
 
