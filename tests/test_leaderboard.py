@@ -483,6 +483,11 @@ def test_perturbed_entries_sit_apart_and_render_the_robustness_view(tmp_path):
     assert "# Robustness" in md and "| 57.5 | 22.5 |" in md
     rows = [r for r in table_rows(md) if len(r) > 1 and r[1] == "noise"]
     assert rows and rows[0][2].startswith("70.0 [") and rows[0][4].startswith("40.0 [")
+    # a sweep condition needs 20 episodes, not the protocol's 100
+    dest = submit(put(tmp_path, _perturbed(make_doc(10, n=20), "camera:2"), "c2.json"), root)
+    assert dest.parent.name == "perturbed"
+    with pytest.raises(SubmissionError, match="at least 20"):
+        submit(put(tmp_path, _perturbed(make_doc(5, n=10), "camera:3"), "c3.json"), root)
     # a results file whose episodes were drawn under another condition is refused
     bad = _perturbed(make_doc(50), "noise:2")
     bad["episodes"][3]["perturbation"]["level"] = 3

@@ -36,8 +36,8 @@ from typing import Any
 from tfp_bench.envs import TRACKS
 from tfp_bench.executor import SCHEDULES
 from tfp_bench.io import write_json_atomic, write_text_atomic
-from tfp_bench.validation import (MAX_FILE_BYTES, PROTOCOL_EPISODES, is_count, is_iso_time, matches, or_null,
-                                  privileged_of, show, validate_results)
+from tfp_bench.validation import (MAX_FILE_BYTES, PERTURBED_MIN_EPISODES, PROTOCOL_EPISODES, is_count, is_iso_time,
+                                  matches, or_null, privileged_of, show, validate_results)
 
 __all__ = ["DEFAULT_DIR", "VERIFIED_FILE", "Entry", "LeaderboardWarning", "SubmissionError", "entry_path",
            "entry_paths", "load_entries", "load_entry_files", "load_verified", "md_cell", "privileged_of",
@@ -165,15 +165,20 @@ def _dirty_problems(doc: dict[str, Any], allow_dirty: bool) -> list[str]:
     return []
 
 
-def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int = PROTOCOL_EPISODES,
+def submit(path: str | Path, root: Path = DEFAULT_DIR, min_episodes: int | None = None,
            replace: bool = False, allow_dirty: bool = False) -> Path:
     """Validate a results file and add it to the leaderboard; returns where it went.
+    ``min_episodes`` (default: the protocol's 100, or ``PERTURBED_MIN_EPISODES`` for a
+    run under a perturbation) is the fewest episodes accepted.
 
     Refused (SubmissionError listing every problem): a file over MAX_FILE_BYTES or not
     JSON, a document that does not validate, one evaluated from a dirty tree (unless
     ``allow_dirty``), one whose entry file exists (unless ``replace``) and one whose entry
     file holds another agent's entry (always)."""
     doc = read_results(path)
+    if min_episodes is None:
+        perturbed = isinstance(doc, dict) and bool(doc.get("perturbation"))
+        min_episodes = PERTURBED_MIN_EPISODES if perturbed else PROTOCOL_EPISODES
     problems = validate_results(doc, min_episodes=min_episodes)
     if problems:
         raise SubmissionError(str(path), problems)

@@ -36,6 +36,9 @@ from tfp_bench.stats import wilson_interval
 
 #: the fewest test episodes a leaderboard entry must have
 PROTOCOL_EPISODES = 100
+#: the fewest episodes a perturbed entry needs (one condition of a sweep; LIBERO renders
+#: 2-3 steps/s on CPU, so a sweep on these cores runs at least 20 per condition)
+PERTURBED_MIN_EPISODES = 20
 #: the most bytes a results file may have
 MAX_FILE_BYTES = 5_000_000
 #: the most episodes (and seeds) a results file may have
