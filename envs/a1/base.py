@@ -197,6 +197,11 @@ class A1TaskEnv(gym.Env):
     real strings, where a plain ``spaces.Text`` comes back as strings of 'a';
     ``vector_kwargs={"shared_memory": False}`` needs no such help.
 
+    Perturbations: ``perturbation="dim:level"`` (``reset(options={"perturbation": ...})``
+    for one episode) applies one of LIBERO-plus's seven dimensions, drawn from the episode
+    seed in physical units, reported in ``info["perturbation"]`` on reset
+    (``envs/perturbation``, docs/perturbations.md).
+
     Reward: 1.0 on every step where the task's success condition holds, else 0.0.
     Episodes never terminate early (``terminated`` is always False): they end at the
     registered time limit and success is read at the last step. If the physics diverges

@@ -191,7 +191,12 @@ class LiberoEnv(gym.Env):
     ``info`` (privileged): ``success``, ``stage`` (how many goal relations hold now),
     ``failure_tag`` (None on success, else ``Exec``), ``suite``, ``task_id``,
     ``init_state`` (the stored state's index, -1 for a sampled layout), ``settle_steps`` (the
-    extra wait steps reset ran), ``elapsed_steps``.
+    extra wait steps reset ran), ``elapsed_steps``; after a perturbed reset,
+    ``perturbation``.
+
+    Perturbations: ``perturbation="dim:level"`` (``reset(options={"perturbation": ...})``
+    for one episode) applies one of LIBERO-plus's seven dimensions at run time, drawn from
+    the episode seed in physical units, before the wait steps (docs/perturbations.md).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -199,7 +204,8 @@ class LiberoEnv(gym.Env):
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
                  info: str = "readable", task_id: int | None = None, image_size: tuple[int, int] = (128, 128),
-                 fixes: bool = True, max_task_envs: int = 2, suite: str | None = None, perturbation: Any = None) -> None:
+                 fixes: bool = True, max_task_envs: int = 2, suite: str | None = None,
+                 perturbation: Any = None) -> None:
         self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
         self.info_mode = check_choice("info", info, INFO_MODES)
         if obs_mode not in OBS_MODES:
