@@ -29,6 +29,7 @@ import re
 import stat
 import unicodedata
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -195,28 +196,37 @@ def entry_paths(root: Path = DEFAULT_DIR) -> list[Path]:
     return sorted(q for track in TRACKS for q in (root / track).glob("*/*.json"))
 
 
-def _skip(path: Path, problems: list[str]) -> None:
+def _skip(path: Path, problems: list[str], what: str) -> None:
     more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
-    warnings.warn(f"leaderboard entry {path} skipped: {problems[0]}{more}", LeaderboardWarning, stacklevel=3)
+    warnings.warn(f"{what} {path} skipped: {problems[0]}{more}", LeaderboardWarning, stacklevel=4)
+
+
+def read_entries(paths: list[Path], check: Callable[[Any], list[str]] | None = None,
+                 what: str = "leaderboard entry") -> list[Entry]:
+    """The files of ``paths`` that read and pass ``check`` (a document's problems; default
+    ``validate_results``), in order; every other file is skipped with a
+    ``LeaderboardWarning`` naming it."""
+    check = check or validate_results
+    out = []
+    for path in paths:
+        try:
+            data = _read_bytes(path)
+            doc = _parse(path, data)
+        except SubmissionError as exc:
+            _skip(path, exc.problems, what)
+            continue
+        problems = check(doc)
+        if problems:
+            _skip(path, problems, what)
+            continue
+        out.append(Entry(path, doc, hashlib.sha256(data).hexdigest()))
+    return out
 
 
 def load_entry_files(root: Path = DEFAULT_DIR) -> list[Entry]:
     """The readable, valid entries in ``entry_paths`` order; every other file is skipped
     with a ``LeaderboardWarning`` naming it."""
-    out = []
-    for path in entry_paths(root):
-        try:
-            data = _read_bytes(path)
-            doc = _parse(path, data)
-        except SubmissionError as exc:
-            _skip(path, exc.problems)
-            continue
-        problems = validate_results(doc)
-        if problems:
-            _skip(path, problems)
-            continue
-        out.append(Entry(path, doc, hashlib.sha256(data).hexdigest()))
-    return out
+    return read_entries(entry_paths(root))
 
 
 def load_entries(root: Path = DEFAULT_DIR) -> list[dict[str, Any]]:

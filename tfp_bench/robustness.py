@@ -7,17 +7,16 @@ episode (LIBERO-plus's "total"), the unweighted mean over dimensions (the TFP pa
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from tfp_bench.envs import TRACKS
-from tfp_bench.leaderboard import (DEFAULT_DIR, Entry, LeaderboardWarning, SubmissionError, _parse, _read_bytes,
-                                   load_entry_files, md_cell, read_results, training_label)
+from tfp_bench.leaderboard import (DEFAULT_DIR, Entry, LeaderboardWarning, SubmissionError, load_entry_files, md_cell,
+                                   read_entries, read_results, training_label)
 from tfp_bench.stats import wilson_interval
-from tfp_bench.validation import show, validate_results
+from tfp_bench.validation import PERTURBED_MIN_EPISODES, show, validate_results
 
 #: the paper's LIBERO-plus columns, in its order
 REPORTED_COLUMNS: tuple[str, ...] = ("noise", "light", "background", "avg")
@@ -50,22 +49,14 @@ def perturbed_entry_paths(root: Path = DEFAULT_DIR) -> list[Path]:
 def load_perturbed_entries(root: Path = DEFAULT_DIR) -> list[Entry]:
     """The valid perturbed entries (each must name its perturbation); others are skipped
     with a ``LeaderboardWarning``."""
-    out = []
-    for path in perturbed_entry_paths(root):
-        try:
-            data = _read_bytes(path)
-            doc = _parse(path, data)
-        except SubmissionError as exc:
-            warnings.warn(f"perturbed entry {path} skipped: {exc.problems[0]}", LeaderboardWarning, stacklevel=2)
-            continue
-        problems = validate_results(doc, min_episodes=1)
-        if not problems and not doc.get("perturbation"):
-            problems = ["no perturbation recorded (a clean entry belongs in the env's folder)"]
-        if problems:
-            warnings.warn(f"perturbed entry {path} skipped: {problems[0]}", LeaderboardWarning, stacklevel=2)
-            continue
-        out.append(Entry(path, doc, hashlib.sha256(data).hexdigest()))
-    return out
+    return read_entries(perturbed_entry_paths(root), _perturbed_problems, "perturbed entry")
+
+
+def _perturbed_problems(doc: Any) -> list[str]:
+    problems = validate_results(doc, min_episodes=PERTURBED_MIN_EPISODES)
+    if not problems and not doc.get("perturbation"):
+        problems = ["no perturbation recorded (a clean entry belongs in the env's folder)"]
+    return problems
 
 
 def _key(doc: dict[str, Any]) -> tuple[str, str, str]:
