@@ -486,17 +486,14 @@ class A1TaskEnv(gym.Env):
         """The robot perturbation: start joints ``q0`` (6,) offset by the drawn radius along
         the drawn direction (the other way, then half as far, until the joints are in range
         and the TCP is above the table); the joints and their command (6,) each."""
-        r, u = pert.params["magnitude"], np.asarray(pert.params["direction"])
         lo, hi = ARM_JOINT_LIMITS[:, 0], ARM_JOINT_LIMITS[:, 1]
-        q = q0
-        for k in range(12):
-            cand = q0 + (r / 2 ** (k // 2)) * u * (1 if k % 2 == 0 else -1)
-            self.data.qpos[self._arm_qadr] = cand
+
+        def feasible(q: np.ndarray) -> bool:
+            self.data.qpos[self._arm_qadr] = q
             mujoco.mj_kinematics(self.model, self.data)
-            if (cand > lo).all() and (cand < hi).all() and self.data.site_xpos[self._tcp_site][2] > TABLE_CLEARANCE:
-                q = cand
-                break
-        pert.record({"applied_rad": float(np.linalg.norm(q - q0))})
+            return bool((q > lo).all() and (q < hi).all() and self.data.site_xpos[self._tcp_site][2] > TABLE_CLEARANCE)
+
+        q = pert.robot_start(q0, feasible)
         if self.ee_controller is None:
             return q, q.copy()
         return self.ee_controller.start_at(q)

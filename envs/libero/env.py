@@ -26,7 +26,7 @@ from ..inputs import check_options, check_seed, is_int
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
-from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
+from ..perturbation import EpisodePerturbation, parse_perturbation
 from ..perturbation.mujoco_edits import ModelEdits
 from .geometry import body_aabb, free_joint
 from .premise import REST_SPEED
@@ -232,7 +232,7 @@ class LiberoEnv(gym.Env):
         self._envs: dict[int, Any] = {}
         #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
         #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
-        self.perturbation = _check_perturbation(parse_perturbation(perturbation))
+        self.perturbation = parse_perturbation(perturbation)
         self._perturbed = EpisodePerturbation.none()
         self._edits: dict[int, ModelEdits] = {}
         self._instruction: str | None = None
@@ -259,7 +259,7 @@ class LiberoEnv(gym.Env):
         options = check_options(options, type(self).__name__, ("init_state", "perturbation"))
         perturbation = self.perturbation
         if "perturbation" in options:
-            perturbation = _check_perturbation(parse_perturbation(options["perturbation"]))
+            perturbation = parse_perturbation(options["perturbation"])
         k_opt = options.get("init_state")
         if k_opt is not None and not (is_int(k_opt) and 0 <= k_opt < INIT_STATES_PER_TASK):
             raise ValueError(f"reset option init_state must be an integer 0-{INIT_STATES_PER_TASK - 1}, got {k_opt!r}")
@@ -319,20 +319,17 @@ class LiberoEnv(gym.Env):
         m, d = e.sim.model._model, e.sim.data._data
         q0 = d.qpos[idx].copy()
         lo, hi = m.jnt_range[robot._ref_joint_indexes].T
-        r, u = pert.params["magnitude"], np.asarray(pert.params["direction"])
-        q = q0
-        for k in range(12):
-            cand = q0 + (r / 2 ** (k // 2)) * u * (1 if k % 2 == 0 else -1)
-            d.qpos[idx] = cand
+
+        def feasible(q: np.ndarray) -> bool:
+            d.qpos[idx] = q
             e.sim.forward()
-            if (cand > lo).all() and (cand < hi).all() and not _robot_in_contact(e):
-                q = cand
-                break
+            return bool((q > lo).all() and (q < hi).all() and not _robot_in_contact(e))
+
+        q = pert.robot_start(q0, feasible)
         d.qpos[idx] = q
         d.qvel[robot._ref_joint_vel_indexes] = 0.0
         e.sim.forward()
         robot.controller.update_initial_joints(q)
-        pert.record({"applied_rad": float(np.linalg.norm(q - q0))})
 
     def reset_to_state(self, task_id: int, state: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start task ``task_id`` from a flattened MuJoCo state ``[time, qpos, qvel]`` (a
@@ -490,11 +487,6 @@ class LiberoEnv(gym.Env):
             info["failure_tag"] = failure_code(tag)
             check_numeric_info(info, type(self).__name__)
         return info
-
-
-def _check_perturbation(p: Perturbation | None) -> Perturbation | None:
-    """``p`` (every dimension applies on the suites)."""
-    return p
 
 
 #: the surfaces the background dimension recolours, the first of each group the scene has

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,20 @@ class EpisodePerturbation:
     def record(self, applied: dict[str, Any]) -> None:
         """Add what the env applied (a pose, colours) to ``params``."""
         self.params.update(applied)
+
+    def robot_start(self, q0: np.ndarray, feasible: Callable[[np.ndarray], bool]) -> np.ndarray:
+        """The robot dimension's start joints: ``q0`` offset by the drawn radius along the
+        drawn direction, else the other way, then half as far (six halvings), the first
+        that ``feasible`` accepts (``q0`` when none does); the applied norm is recorded."""
+        r, u = self.params["magnitude"], np.asarray(self.params["direction"])
+        q = q0
+        for k in range(12):
+            cand = q0 + (r / 2 ** (k // 2)) * u * (1 if k % 2 == 0 else -1)
+            if feasible(cand):
+                q = cand
+                break
+        self.record({"applied_rad": float(np.linalg.norm(q - q0))})
+        return q
 
     def instruction(self, text: str) -> str:
         """The episode's instruction: the task's own, paraphrased under ``language``."""
