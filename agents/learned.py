@@ -60,6 +60,7 @@ class LearnedAgent(Agent):
         self.h = self.policy.initial_state(1)
         self._first = True
         self._gen = torch.Generator()
+        self._introspection: dict[str, np.ndarray] = {}
 
     def reset(self, seed: int) -> None:
         self.h = self.policy.initial_state(1)
@@ -76,13 +77,21 @@ class LearnedAgent(Agent):
                   for k in self.ck["camera_keys"]] or None
         x = self.policy.encode(state, self._tokens[instruction], images)
         is_init = torch.tensor([[self._first]])
-        self.h = self.policy.step_memory(x, self.h, torch.tensor([[float(dt)]]), is_init)
+        dt_t = torch.tensor([[float(dt)]])
+        if self.record_introspection:
+            gates = self.policy.memory_gates(x, self.h, dt_t, is_init)
+            self._introspection = {"x": x[0].numpy().copy(), "state": state[0].numpy().copy(),
+                                   **{k: v[0].numpy().copy() for k, v in gates.items()}}
+        self.h = self.policy.step_memory(x, self.h, dt_t, is_init)
         self._first = False
         return self.policy.sample(x, self.h, self._gen, ref=self.policy.action_reference(state),
                                   noise_scale=self.noise_scale)[0].numpy()
 
     def memory_state(self) -> np.ndarray | None:
         return self.h[0].numpy().copy() if self.h.shape[1] else None
+
+    def introspection(self) -> dict[str, np.ndarray]:
+        return dict(self._introspection)
 
     def config(self) -> dict[str, Any]:
         out = {"policy": self.ck["policy_config"], "train": self.ck["train_config"],

@@ -1,7 +1,11 @@
 """Memory modules: each maps (x_t, h_{t-1}, dt_t) to the new belief h_t.
 
 Shapes: x (B, Dx), h (B, Dh), dt (B, 1) seconds since the previous query. ``step``
-returns the new state (B, Dh).
+returns the new state (B, Dh). ``gates(x, h, dt)`` (optional) returns, for the update
+``step`` would make, the memory's own gate as tensors (B, Dh): ``k`` the retention (the
+share of the previous belief kept), ``g = 1 - k`` the write gain, and ``tau`` the time
+constant in seconds where the memory has one; the event-alignment analysis
+(``tfp_bench.analysis``) reads them. A memory without a gate has no ``gates``.
 
 ``MEMORIES`` is the one table of memories: each row is a built-in learned agent of the
 same name (its config, its agent class, its CLI name and its tests derive from the row).
@@ -71,9 +75,15 @@ class LTCMemory(nn.Module):
 
     def write_gain(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor) -> torch.Tensor:
         """g = 1 - k (B, Dh), for the event-alignment analysis."""
+        return self.gates(x, h, dt)["g"]
+
+    def gates(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor) -> dict[str, torch.Tensor]:
+        """tau, k = exp(-dt / tau) and g = 1 - k (B, Dh) of the update ``step`` makes."""
         if self.constant_dt is not None:
             dt = torch.full_like(dt, self.constant_dt)
-        return 1 - torch.exp(-dt / self.time_constants(x, h))
+        tau = self.time_constants(x, h)
+        k = torch.exp(-dt / tau)
+        return {"tau": tau, "k": k, "g": 1 - k}
 
 
 class GRUMemory(nn.Module):
@@ -86,6 +96,15 @@ class GRUMemory(nn.Module):
 
     def step(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor) -> torch.Tensor:
         return self.cell(x, h)
+
+    def gates(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The update gate z of ``h' = (1 - z) n + z h`` as the retention k = z, and
+        g = 1 - z (B, Dh); a GRU has no time constant."""
+        c = self.cell
+        gi = F.linear(x, c.weight_ih, c.bias_ih).chunk(3, -1)
+        gh = F.linear(h, c.weight_hh, c.bias_hh).chunk(3, -1)
+        z = torch.sigmoid(gi[1] + gh[1])
+        return {"k": z, "g": 1 - z}
 
 
 class S4DMemory(nn.Module):
@@ -123,6 +142,18 @@ class S4DMemory(nn.Module):
         bbar = (abar - 1) / a * torch.complex(self.b_re, self.b_im)
         s = abar * s + bbar * self.inp(x)
         return torch.cat([s.real, s.imag], -1)
+
+    def gates(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Per mode the retention k = |exp(A Delta)| (repeated for the real and imaginary
+        halves of h), g = 1 - k and tau = nominal_dt / (Re(-A) Delta_0) in seconds (a step counted as
+        ``nominal_dt``), all (B, Dh). With the fixed step they do not depend on x, h or dt."""
+        delta0 = torch.exp(self.log_delta)
+        delta = delta0 * (dt / self.nominal_dt) if self.use_dt else delta0.expand(x.shape[0], -1)
+        rate = torch.exp(self.log_a)  # -Re(A)
+        k = torch.exp(-rate * delta)
+        tau = (self.nominal_dt / (rate * delta0)).expand_as(k)
+        k, tau = torch.cat([k, k], -1), torch.cat([tau, tau], -1)
+        return {"tau": tau, "k": k, "g": 1 - k}
 
 
 class NoMemory(nn.Module):

@@ -150,6 +150,15 @@ class MemoryPolicy(nn.Module):
         h = torch.where(is_init, torch.zeros_like(h), h)
         return self.memory.step(x, h, dt)
 
+    def memory_gates(self, x: torch.Tensor, h: torch.Tensor, dt: torch.Tensor,
+                     is_init: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The memory's gates (``tau``, ``k``, ``g``, each (B, Dh)) for the update
+        :meth:`step_memory` makes from the same arguments; {} for a memory without one."""
+        gates = getattr(self.memory, "gates", None)
+        if gates is None or self.cfg.d_h == 0:
+            return {}
+        return gates(x, torch.where(is_init, torch.zeros_like(h), h), dt)
+
     def unroll(self, x: torch.Tensor, h0: torch.Tensor, dt: torch.Tensor, is_init: torch.Tensor,
                valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Sequence mode: the belief over T queries.

@@ -7,6 +7,7 @@ An agent is driven once per query by the executor's loop::
     agent.reset(seed)              # at each episode start (after env.reset)
     chunk = agent.act(obs, dt, instruction)   # (H, Da) float
     agent.memory_state()           # (d_h,) belief for analysis, or None
+    agent.introspection()          # gates etc. of the last act, with --record-memory
 
 ``dt`` is the seconds elapsed since the previous query (``H * control_dt`` at the first,
 see ``tfp_bench.executor``). Agents written outside this repository plug in through a
@@ -85,6 +86,18 @@ class Agent(ABC):
     def memory_state(self) -> np.ndarray | None:
         """The current belief (d_h,), or None for memoryless agents."""
         return None
+
+    def introspection(self) -> dict[str, np.ndarray]:
+        """What the last ``act`` did inside the agent, for ``--record-memory``: 1-D float
+        arrays by name ({} when there is nothing to show). The learned agents give
+        ``x`` (Dx,) the encoded observation, ``state`` the flattened state input, and
+        their memory's gates ``tau``, ``k`` (retention) and ``g = 1 - k`` (write gain),
+        each (d_h,), where the memory has them (``agents/memory.py``). Called only when
+        :attr:`record_introspection` is True, which the harness sets before the episode."""
+        return {}
+
+    #: set by the harness when the run records memory; an agent may skip the work otherwise
+    record_introspection: bool = False
 
     def config(self) -> dict[str, Any]:
         """Settings that define the agent, recorded (and hashed) in results."""

@@ -8,6 +8,10 @@ Run folder layout::
                                  checkpoint sha256, executor): a resumed run must match it
     <out>/episodes/<seed>.json   one record per finished episode
     <out>/results.json           the assembled results (written last)
+    <out>/memory/<seed>/         with ``record_memory``: the episode's memory trace
+                                 (``tfp_bench.memory_trace``), written before its record
+    <out>/videos/<seed>.mp4      with ``video=N``: the first N test seeds filmed
+                                 (``tfp_bench.video``), written before their records
     <out>/.lock                  held while an evaluation runs in the folder
 
 A stopped run (Ctrl-C, SIGTERM, a kill) keeps every episode that finished, and its workers
@@ -61,6 +65,10 @@ class EvalConfig:
         agent_options: passed to the agent's context (e.g. a checkpoint).
         perturbation: ``"dim:level"`` applied to every episode (``tfp_bench.envs.perturbation``),
             or None for the clean benchmark.
+        record_memory: write each episode's memory trace into the run folder (a finished
+            episode without one is run again; the episodes themselves are unchanged).
+        video: film the first ``video`` test seeds of the run (a finished one without its
+            video is run again).
     """
 
     env_id: str
@@ -71,6 +79,8 @@ class EvalConfig:
     workers: int = 1
     agent_options: dict[str, Any] = field(default_factory=dict)
     perturbation: str | None = None
+    record_memory: bool = False
+    video: int = 0
 
     def __post_init__(self) -> None:
         from tfp_bench.envs.perturbation import parse_perturbation
@@ -82,6 +92,19 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
         if self.workers < 1:
             raise ValueError(f"EvalConfig.workers must be >= 1, got {self.workers}")
+        if isinstance(self.video, bool) or not isinstance(self.video, int) or self.video < 0:
+            raise ValueError(f"EvalConfig.video must be an integer >= 0 (episodes to film), got {self.video!r}")
+
+    def filmed(self, seed: int) -> bool:
+        """Whether ``seed``'s episode is filmed (one of the first ``video`` test seeds)."""
+        return self.video > 0 and int(seed) in set(test_seeds(min(self.video, self.episodes)))
+
+    def outputs_missing(self, out: Path, seed: int) -> bool:
+        """Whether a finished episode lacks an output this run asks for (its trace or video)."""
+        from tfp_bench.memory_trace import has_trace
+        from tfp_bench.video import has_video
+
+        return (self.record_memory and not has_trace(out, seed)) or (self.filmed(seed) and not has_video(out, seed))
 
 
 @dataclass(frozen=True)
@@ -131,21 +154,32 @@ class _Runner:
     starts on a newly built session, so nothing of the failed episode reaches it: every
     record stays what a run without the failure gives."""
 
-    def __init__(self, cfg: EvalConfig, session: Session | None = None) -> None:
-        self.cfg, self._session = cfg, session
+    def __init__(self, cfg: EvalConfig, out: Path, session: Session | None = None) -> None:
+        self.cfg, self.out, self._session = cfg, Path(out), session
 
     def session(self) -> Session:
         if self._session is None:
-            from tfp_bench.harness import Session
-
-            c = self.cfg
-            self._session = Session.build(c.env_id, c.track, c.agent, c.executor, c.agent_options, c.perturbation)
+            self._session = _build_session(self.cfg)
         return self._session
 
     def run(self, seed: int) -> tuple[dict[str, Any] | None, EpisodeFailure | None]:
-        """(record, None), or (None, failure) when the episode raised."""
+        """(record, None), or (None, failure) when the episode raised. The episode's trace
+        and video, when asked for, are written before the record is returned."""
         try:
-            return self.session().run_episode(seed)[0], None
+            session = self.session()
+            session.chunked.film(self.cfg.filmed(seed))
+            record, rollout = session.run_episode(seed)
+            if self.cfg.record_memory:
+                from tfp_bench.memory_trace import write_trace
+
+                write_trace(self.out, seed, *session.trace(rollout),
+                            meta={"agent": self.cfg.agent, "env_id": self.cfg.env_id, "track": self.cfg.track,
+                                  "checkpoint": session.agent.checkpoint_path()})
+            if self.cfg.filmed(seed):
+                from tfp_bench.video import write_video
+
+                write_video(self.out, seed, session.chunked.frames, session.chunked.episode_schedule, record)
+            return record, None
         except Exception as exc:  # noqa: BLE001  (any error of the agent or env: reported with its seed)
             failure = EpisodeFailure.of(seed, exc)
         if self._session is not None:
@@ -160,10 +194,17 @@ class _Runner:
             self._session = None
 
 
+def _build_session(cfg: EvalConfig) -> Session:
+    from tfp_bench.harness import Session
+
+    return Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options, cfg.perturbation,
+                         record_memory=cfg.record_memory, render=cfg.video > 0)
+
+
 _RUNNER: _Runner | None = None  # per worker process
 
 
-def _init_worker(cfg: EvalConfig, parent_pid: int | None = None) -> None:
+def _init_worker(cfg: EvalConfig, out: Path, parent_pid: int | None = None) -> None:
     """Set up a worker process: one torch thread, the session built now (a worker that
     cannot build one fails at its start), and, given the evaluating process's pid, an
     exit as soon as that process is gone."""
@@ -173,7 +214,7 @@ def _init_worker(cfg: EvalConfig, parent_pid: int | None = None) -> None:
     import torch
 
     torch.set_num_threads(1)  # one core per worker: no oversubscription
-    _RUNNER = _Runner(cfg)
+    _RUNNER = _Runner(cfg, out)
     _RUNNER.session()
 
 
@@ -181,13 +222,13 @@ def _run_seed(seed: int) -> tuple[dict[str, Any] | None, EpisodeFailure | None]:
     return _RUNNER.run(seed)
 
 
-def _run_in_workers(cfg: EvalConfig, todo: list[int], finish: Callable[[dict[str, Any]], None],
+def _run_in_workers(cfg: EvalConfig, out: Path, todo: list[int], finish: Callable[[dict[str, Any]], None],
                     fail: Callable[[EpisodeFailure], None]) -> None:
     """Run the seeds ``todo`` across spawn worker processes, handing each outcome to
     ``finish`` (a record) or ``fail`` as it comes. On any exception here, Ctrl-C and
     SIGTERM included, the workers are stopped at once."""
     pool = ProcessPoolExecutor(max_workers=min(cfg.workers, len(todo)), mp_context=mp.get_context("spawn"),
-                               initializer=_init_worker, initargs=(cfg, os.getpid()))
+                               initializer=_init_worker, initargs=(cfg, out, os.getpid()))
     futures: dict[Future, int] = {}
     try:
         futures = {pool.submit(_run_seed, s): s for s in todo}
@@ -213,13 +254,10 @@ def evaluate(cfg: EvalConfig, out: str | Path,
     Raises :class:`EpisodeError` (a ValueError) after the other episodes when some raised,
     and :class:`~tfp_bench.workers.Terminated` (a KeyboardInterrupt) on SIGTERM; either
     way every finished episode is written and no worker is left running."""
-    from tfp_bench.harness import Session  # builds the agent early: bad names fail fast
-
     out = Path(out)
     code = code_version()  # the code the episodes run with, read before they run
     with sigterm_raises():
-        runner = _Runner(cfg, Session.build(cfg.env_id, cfg.track, cfg.agent, cfg.executor, cfg.agent_options,
-                                            cfg.perturbation))
+        runner = _Runner(cfg, out, _build_session(cfg))  # builds the agent early: bad names fail fast
         try:
             with locked(out):
                 return _evaluate_locked(cfg, out, runner, code, on_episode)
@@ -234,7 +272,7 @@ def _evaluate_locked(cfg: EvalConfig, out: Path, runner: _Runner, code: dict[str
     seeds = test_seeds(cfg.episodes)
     done = load_records(out)
     check_run_folder(out, run_identity(cfg, runner.session().agent), len(done))
-    todo = [s for s in seeds if s not in done]
+    todo = [s for s in seeds if s not in done or cfg.outputs_missing(out, s)]
     failures: list[EpisodeFailure] = []
 
     def finish(rec: dict[str, Any]) -> None:
@@ -251,7 +289,7 @@ def _evaluate_locked(cfg: EvalConfig, out: Path, runner: _Runner, code: dict[str
             else:
                 failures.append(failure)
     else:
-        _run_in_workers(cfg, todo, finish, failures.append)
+        _run_in_workers(cfg, out, todo, finish, failures.append)
     if failures:
         raise EpisodeError.of(cfg, failures, sum(s in done for s in seeds), len(seeds), out)
     session = runner.session()

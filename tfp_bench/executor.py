@@ -218,7 +218,12 @@ class ChunkExecutor(gym.Wrapper):
     executed prefix, terminated/truncated of the last executed step, and the last step's
     info plus ``executed`` (E actually run; shorter than planned when the episode ended),
     ``planned`` (E chosen), ``dt`` and ``executed_actions`` (E, Da).
-    ``episode_schedule`` holds (E, dt) of every query so far.
+    ``episode_schedule`` holds (E, dt) of every query so far; ``episode_events`` the
+    env's privileged events so far as (query, step, name): the query whose chunk was
+    running, the control step of the episode (0-based) and the event's name, from the
+    env's ``info["events"]`` at each step (names, or flags over ``event_names`` in the
+    numeric info form) or, for an env without events, ``"stage N"`` whenever
+    ``info["stage"]`` changes to N. They are for analysis only; agents never see them.
 
     Example:
         >>> import gymnasium as gym, numpy as np, tfp_bench
@@ -253,7 +258,19 @@ class ChunkExecutor(gym.Wrapper):
         self._rng = np.random.default_rng(0)
         self._prev: np.ndarray | None = None
         self.episode_schedule: list[tuple[int, float]] = []
+        self.episode_events: list[tuple[int, int, str]] = []
+        self._steps, self._stage = 0, None
+        self._filming = False
+        self.frames: list[np.ndarray] = []
         self.reset_info: dict[str, Any] = {}
+
+    def film(self, on: bool) -> None:
+        """From the next reset on, keep ``env.render()`` of the start and of every control
+        step in ``frames`` (``on``), or keep none. The env needs ``render_mode="rgb_array"``."""
+        if on and getattr(self.env, "render_mode", None) != "rgb_array":
+            raise ValueError(f"filming needs an env made with render_mode='rgb_array', this one has "
+                             f"{getattr(self.env, 'render_mode', None)!r}")
+        self._filming = bool(on)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -261,6 +278,9 @@ class ChunkExecutor(gym.Wrapper):
         self._rng = np.random.default_rng(ss)
         self._prev = None
         self.episode_schedule = []
+        self.episode_events = []
+        self._steps, self._stage = 0, info.get("stage")
+        self.frames = [np.asarray(self.env.render())] if self._filming else []
         info = self._numeric(info)
         self.last_info = self.reset_info = info
         obs = dict(obs)
@@ -287,6 +307,9 @@ class ChunkExecutor(gym.Wrapper):
         terminated = truncated = False
         for j in range(e):
             obs, reward, terminated, truncated, info = self.env.step(chunk[j])
+            self._note_events(info)
+            if self._filming:
+                self.frames.append(np.asarray(self.env.render()))
             total += float(reward)
             executed.append(chunk[j])
             if terminated or truncated:
@@ -303,3 +326,19 @@ class ChunkExecutor(gym.Wrapper):
                     executed_actions=np.stack(executed))
         self.last_info = info
         return obs, total, terminated, truncated, info
+
+    def _note_events(self, info: dict[str, Any]) -> None:
+        """Add the events of the step just taken to ``episode_events``."""
+        query, step = len(self.episode_schedule), self._steps
+        self._steps += 1
+        if "events" in info:
+            events = info["events"]
+            if isinstance(events, np.ndarray) and events.dtype == bool:  # the numeric info form
+                names = getattr(self.env.unwrapped, "event_names", ())
+                events = [n for n, flag in zip(names, events.tolist()) if flag]
+            self.episode_events.extend((query, step, str(name)) for name in events)
+            return
+        stage = info.get("stage")
+        if stage is not None and self._stage is not None and int(stage) != int(self._stage):
+            self.episode_events.append((query, step, f"stage {int(stage)}"))
+        self._stage = stage

@@ -26,6 +26,7 @@ import tfp_bench  # noqa: F401  (registers the envs)
 from tfp_bench.agent import Agent, AgentContext, AgentError, make_agent
 from tfp_bench.envs import check_obs_mode, track_env_kwargs
 from tfp_bench.executor import ChunkExecutor, ExecutorConfig, check_chunk, schedule_stats
+from tfp_bench.memory_trace import INTROSPECT_KEY, trace_of
 
 INFO_SPEC = Composite(
     executed=Unbounded(shape=(), dtype=torch.int64),
@@ -36,13 +37,16 @@ INFO_SPEC = Composite(
 
 
 def make_env(env_id: str, obs_mode: str, executor: ExecutorConfig,
-             perturbation: str | None = None) -> tuple[TransformedEnv, ChunkExecutor]:
+             perturbation: str | None = None, render: bool = False) -> tuple[TransformedEnv, ChunkExecutor]:
     """The TorchRL env (one step = one query) and the executor wrapper inside it;
-    ``perturbation`` (``"dim:level"``) is passed to the env."""
+    ``perturbation`` (``"dim:level"``) is passed to the env; ``render`` makes it with
+    ``render_mode="rgb_array"`` (for videos)."""
     check_obs_mode(env_id, obs_mode)  # an unknown env id fails here too, listing the valid ones
     kwargs = track_env_kwargs(env_id, obs_mode)
     if perturbation is not None:
         kwargs["perturbation"] = perturbation
+    if render:
+        kwargs["render_mode"] = "rgb_array"
     chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode, **kwargs), executor)
     base = GymWrapper(chunked)
     base.set_info_dict_reader(default_info_dict_reader(list(INFO_SPEC.keys()), spec=INFO_SPEC))
@@ -62,8 +66,9 @@ class AgentPolicy(TensorDictModuleBase):
 
     Reads the track's observation keys, ``dt`` and ``is_init``; on ``is_init`` it resets
     the agent with the episode seed (``self.seed``, set by the harness) so recurrent state
-    is carried within an episode and cleared at its start; writes ``action`` (H, Da) and,
-    when the agent has one, ``memory``.
+    is carried within an episode and cleared at its start; writes ``action`` (H, Da),
+    ``memory`` when the agent has one and, when the agent records introspection, its
+    ``Agent.introspection()`` under ``introspect``.
     """
 
     def __init__(self, agent: Agent, obs_keys: list[str], horizon: int, action_dim: int) -> None:
@@ -89,6 +94,9 @@ class AgentPolicy(TensorDictModuleBase):
         mem = self.agent.memory_state()
         if mem is not None:
             td.set("memory", torch.as_tensor(np.asarray(mem), dtype=torch.float32))
+        if self.agent.record_introspection:
+            for key, value in self.agent.introspection().items():
+                td.set((INTROSPECT_KEY, key), torch.as_tensor(np.asarray(value), dtype=torch.float32))
         return td
 
 
@@ -105,11 +113,16 @@ class Session:
 
     @classmethod
     def build(cls, env_id: str, obs_mode: str, agent_name: str, executor: ExecutorConfig,
-              agent_options: dict[str, Any] | None = None, perturbation: str | None = None) -> Session:
-        env, chunked = make_env(env_id, obs_mode, executor, perturbation)
+              agent_options: dict[str, Any] | None = None, perturbation: str | None = None,
+              record_memory: bool = False, render: bool = False) -> Session:
+        """``record_memory``: the agent records its introspection at every query
+        (:meth:`trace` then builds the episode's memory trace); ``render``: the env can
+        render frames for videos (``ChunkExecutor.film``)."""
+        env, chunked = make_env(env_id, obs_mode, executor, perturbation, render)
         agent = make_agent(agent_name, agent_context(env_id, obs_mode, chunked, agent_options))
         if agent.privileged:
             agent.bind_env(chunked)
+        agent.record_introspection = bool(record_memory)
         obs_keys = [k for k in chunked.observation_space.spaces if k != "dt"]
         policy = AgentPolicy(agent, obs_keys, executor.horizon, chunked.action_dim)
         return cls(env, chunked, agent, policy, env_id, obs_mode)
@@ -138,6 +151,11 @@ class Session:
         if "perturbation" in self.chunked.reset_info:  # the episode's drawn perturbation parameters
             record["perturbation"] = self.chunked.reset_info["perturbation"]
         return record, rollout
+
+    def trace(self, rollout: TensorDictBase):
+        """The memory trace (``tfp_bench.memory_trace``) of the episode just run: (TensorDict,
+        event names)."""
+        return trace_of(rollout, self.chunked.episode_events, self.chunked.episode_schedule)
 
     def close(self) -> None:
         self.env.close()

@@ -123,6 +123,9 @@ TrainSeedOpt = typer.Option(TRAIN.seed, "--train-seed", help="training seed of a
 NoiseOpt = typer.Option(None, "--noise-scale", min=0.0, help="learned agents: scale of the flow sampler's initial "
                         "noise (default 1, sampling the learned distribution; 0 integrates from its mean: one "
                         "central chunk); recorded in the results when not 1")
+RecordMemoryOpt = typer.Option(False, "--record-memory", help="write each episode's memory trace (belief, gates, "
+                               "the env's privileged events) into the run folder, for `tfp-bench analyze`")
+VideoOpt = typer.Option(0, "--video", min=0, help="film the first N test episodes into <run folder>/videos/<seed>.mp4")
 PerturbOpt = typer.Option([], "--perturb", help="run under a perturbation DIM:LEVEL (DIM: camera | robot | "
                           "language | light | background | noise | layout; LEVEL 1-5); repeat it, or give a comma "
                           "list, for a sweep (one run each)")

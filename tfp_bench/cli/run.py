@@ -19,19 +19,21 @@ from . import common
 
 RUN_WORKERS = 2  # `run` is the one-command path: it uses both cores of a laptop-class machine
 from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, NoiseOpt, PerturbOpt,
-                     SchedOpt, TrackOpt, TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
+                     RecordMemoryOpt, SchedOpt, VideoOpt, TrackOpt, TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
                      _run_dir, app, console)
 
 
 def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: ExecutorConfig, workers: int,
               out: str = "", checkpoint: str = "", budget: str | None = None, train_seed: int = TRAIN.seed,
-              noise_scale: float | None = None, perturbation: str | None = None):
+              noise_scale: float | None = None, perturbation: str | None = None, record_memory: bool = False,
+              video: int = 0):
     from tfp_bench.evaluation import evaluate, load_records
 
     options = _agent_options(agent, checkpoint, budget, train_seed, noise_scale)
     try:
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
-                         executor=executor, workers=workers, agent_options=options, perturbation=perturbation)
+                         executor=executor, workers=workers, agent_options=options, perturbation=perturbation,
+                         record_memory=record_memory, video=video)
         out = Path(out) if out else _run_dir(agent, env_id, track, executor.schedule, budget or DEFAULT_BUDGET,
                                              train_seed, noise_scale, cfg.perturbation)
         check_writable_dir(out, "--out")
@@ -71,7 +73,7 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
           checkpoint: str = typer.Option("", help="weights of a learned agent (default: the checkpoint that "
                                          "`tfp-bench train` wrote for --budget and --train-seed)"),
           budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
-          perturb: list[str] = PerturbOpt,
+          perturb: list[str] = PerturbOpt, record_memory: bool = RecordMemoryOpt, video: int = VideoOpt,
           out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>...)")) -> None:
     """Evaluate an agent on the protocol's test seeds; resumable; writes results.json (one
     run per --perturb, clean without)."""
@@ -80,7 +82,7 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
         _fail("--out names one run folder; give one --perturb with it, or leave --out out for a sweep")
     for p in conditions:
         _evaluate(env_id, agent, track, episodes, _executor(schedule, horizon, e_min), workers, out, checkpoint,
-                  budget, train_seed, noise_scale, p)
+                  budget, train_seed, noise_scale, p, record_memory, video)
 
 
 def _perturbations(values: list[str]) -> list[str | None]:
@@ -230,7 +232,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
         schedule: str = SchedOpt, workers: int = typer.Option(RUN_WORKERS, min=1, help="worker processes"),
         budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
         device: str = DeviceOpt,
-        perturb: list[str] = PerturbOpt,
+        perturb: list[str] = PerturbOpt, record_memory: bool = RecordMemoryOpt, video: int = VideoOpt,
         leaderboard_dir: str = typer.Option("", help="leaderboard folder (default ./leaderboards)"),
         replace: bool = typer.Option(False, help="replace this agent's existing leaderboard entry"),
         allow_dirty: bool = typer.Option(False, help="add it even when evaluated from a modified (dirty) tree "
@@ -258,7 +260,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
     added = []
     for p in conditions:
         doc, out = _evaluate(env_id, agent, track, episodes, executor, workers, budget=budget, train_seed=train_seed,
-                             noise_scale=noise_scale, perturbation=p)
+                             noise_scale=noise_scale, perturbation=p, record_memory=record_memory, video=video)
         try:
             added.append(submit(out / "results.json", root, replace=replace, allow_dirty=allow_dirty))
         except SubmissionError as exc:

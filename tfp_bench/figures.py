@@ -1,0 +1,65 @@
+"""Figures of the analyses and the leaderboard, drawn with matplotlib (Agg backend, no
+display): the write-gain change aligned on events, and the intervention's distance
+matrix. Each function writes one PNG and returns its path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def gain_figure(result: dict[str, Any], path: str | Path, title: str = "") -> Path:
+    """Mean D_t aligned on events (offset 0 = the event's label query), the far
+    non-event baseline as a dashed line, the +-W peak window shaded."""
+    plt = _pyplot()
+    offs = result["curve"]["offsets"]
+    mean = [float("nan") if v is None else v for v in result["curve"]["mean"]]
+    w = result["config"]["window"]
+    fig, ax = plt.subplots(figsize=(5.0, 3.0), dpi=120)
+    ax.axvspan(-w, w, color="0.92", label=f"peak window (+-{w})")
+    ax.plot(offs, mean, marker="o", ms=3, color="C0", label="mean D around events")
+    if result.get("baseline_mean") is not None:
+        ax.axhline(result["baseline_mean"], color="C3", ls="--", label="far non-event baseline")
+    ax.axvline(0, color="0.4", lw=0.8)
+    ax.set_xlabel("queries from the event label")
+    ax.set_ylabel("D = mean |g_t - g_t-1|")
+    ratio = result.get("ratio")
+    ax.set_title(title + (f"  ratio {ratio:.2f}x" if ratio is not None else ""), fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def intervention_figure(result: dict[str, Any], path: str | Path, title: str = "") -> Path:
+    """The L x L matrix of chunk distances between beliefs (same observation, same noise)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.2, 3.6), dpi=120)
+    im = ax.imshow(result["matrix"], cmap="viridis")
+    start = result["start"]
+    n = len(result["matrix"])
+    ticks = list(range(0, n, max(1, n // 5)))
+    ax.set_xticks(ticks, [str(start + t) for t in ticks])
+    ax.set_yticks(ticks, [str(start + t) for t in ticks])
+    ax.set_xlabel("belief of query")
+    ax.set_ylabel("belief of query")
+    ax.set_title(title + f"  (observation of query {result['fixed']})", fontsize=9)
+    fig.colorbar(im, ax=ax, label="per-step L2 distance of chunks")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
