@@ -483,7 +483,39 @@ def render_markdown(root: Path = DEFAULT_DIR) -> str:
             lines.append("")
     from tfp_bench.robustness import render_robustness_markdown
 
-    return "\n".join(lines + render_robustness_markdown(root))
+    return "\n".join(lines + render_failures_markdown(root) + render_robustness_markdown(root))
+
+
+def render_failures_markdown(root: Path = DEFAULT_DIR) -> list[str]:
+    """The failure-tag section: per env and track, each entry's failed episodes by tag
+    (``tfp_bench.failures``), for the entries that have failed episodes."""
+    from tfp_bench.failures import failure_cells, failure_counts
+    from tfp_bench.results import FAILURE_TAGS
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for entry in load_entry_files(root):
+        if failure_counts(entry.doc):
+            groups.setdefault((entry.doc["track"], entry.doc["env"]["id"]), []).append(entry.doc)
+    if not groups:
+        return []
+    lines = ["## Failure tags", "",
+             "Failed episodes of each entry by the env's failure tag (Stage: wrong phase or forgotten progress; "
+             "Repeat: a completed subtask repeated; Target: wrong object or placement; Exec: a low-level grasp, "
+             "placement or contact failure), with their share of the failures; the most frequent in bold. "
+             "The TFP paper's real-robot table marks the same four tags.", ""]
+    for (track, env_id), docs in sorted(groups.items()):
+        docs.sort(key=lambda d: (_SCHEDULE_ORDER.get(d["executor"]["schedule"], 9), -d["summary"]["success_rate"],
+                                 d["agent"]["name"]))
+        lines += [f"### {md_cell(env_id)} — {md_cell(track)} track", "",
+                  "| agent | executor | training | success / n | " + " | ".join(FAILURE_TAGS) + " |",
+                  "|---|---|---|---|" + "---|" * len(FAILURE_TAGS)]
+        for d in docs:
+            s = d["summary"]
+            lines.append(f"| {md_cell(d['agent']['name'])} | {md_cell(d['executor']['schedule'])} | "
+                         f"{md_cell(training_label(d['agent']['config']))} | {s['successes']}/{s['episodes']} | "
+                         + " | ".join(failure_cells(d)) + " |")
+        lines.append("")
+    return lines
 
 
 def _html_label(r: dict[str, Any]) -> str:

@@ -26,12 +26,16 @@ def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default 
 def compare_(results: list[str] = typer.Argument(..., help="results.json files of one env"),
              baseline: str = typer.Option("reactive", help="agent the differences are taken against"),
              pool: bool = typer.Option(False, help="one row per agent and schedule, pooled over the files' "
-                                       "training seeds (per-seed rates shown)")) -> None:
+                                       "training seeds (per-seed rates shown)"),
+             failures: bool = typer.Option(False, "--failures", help="the failure-tag table instead (failed "
+                                           "episodes by Stage / Repeat / Target / Exec, as the paper's)")) -> None:
     """Print a markdown table: success, Wilson 95% CI, difference to a baseline, failure tags."""
     from tfp_bench.compare import comparison_table, load_results, pooled_table
+    from tfp_bench.failures import failure_table
 
     try:
-        print((pooled_table if pool else comparison_table)(load_results(results), baseline))
+        docs = load_results(results)
+        print(failure_table(docs) if failures else (pooled_table if pool else comparison_table)(docs, baseline))
     except ValueError as exc:
         _fail(str(exc))
 
