@@ -11,6 +11,7 @@ import pytest
 
 from tfp_bench import leaderboard
 from tfp_bench.executor import ExecutorConfig
+from tfp_bench.plots import REPORTED_COLOUR, SCHEDULE_COLOURS
 from tfp_bench.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, load_entries, load_verified,
                                    md_cell, privileged_of, record_verified, render, render_html, render_markdown,
                                    submit)
@@ -42,8 +43,10 @@ def put(tmp_path, doc, name="results.json"):
 
 
 def table_rows(md: str) -> list[list[str]]:
-    """The cells of every data row of every table (split at unescaped pipes)."""
+    """The cells of every data row of every table but the failure-tag section's (split at
+    unescaped pipes)."""
     rows = []
+    md = re.sub(r"^## Failure tags$.*?(?=^# |\Z)", "", md, flags=re.M | re.S)
     for line in md.splitlines():
         if line.startswith("|") and not line.startswith(("| agent", "|---")):
             rows.append([c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]])
@@ -64,7 +67,9 @@ def test_good_file_is_accepted_and_rendered(tmp_path):
     assert "*TFP (reported: paper, real A1 robot)* | 75.0 | [53.1, 88.8] | 20 |" in md
     assert md.index("| gru |") < md.index("*TFP (reported")  # measured rows first
     html = html_path.read_text()
-    assert html.count("<svg") == 1 and "class='rep'" in html and "class='run'" in html
+    # one success plot (the measured bar in the schedule's colour, the reported one grey) and the dt plot
+    assert html.count("data-kind='success'") == 1 and html.count("data-kind='dt'") == 1 and html.count("<svg") == 2
+    assert REPORTED_COLOUR in html and SCHEDULE_COLOURS["adaptive"] in html
 
 
 def test_rows_are_grouped_by_schedule_protocol_first(tmp_path):
@@ -271,7 +276,8 @@ def test_every_rendered_field_is_escaped_even_if_a_bad_entry_got_in(tmp_path, mo
     (root / "reported.json").write_text(json.dumps({"rows": [
         {"env_id": "TFP/ObjectSwap-v0", "track": "state", "agent": t, "rate": 1.0, "source": t} for t in HOSTILE]}))
     md, html_text = render_markdown(root), render_html(root)
-    assert [ln for ln in md.splitlines() if ln.startswith("## ")] == ["## TFP/ObjectSwap-v0 — state track"]
+    assert [ln for ln in md.splitlines() if ln.startswith("## ") and ln != "## Failure tags"] == [
+        "## TFP/ObjectSwap-v0 — state track"]
     rows = table_rows(md)
     assert len(rows) == 2 * len(HOSTILE) and all(len(r) == 9 for r in rows), rows
     for text in ("<script", "<img", "\n| forged", "\n## TFP/Forged"):

@@ -518,49 +518,71 @@ def render_failures_markdown(root: Path = DEFAULT_DIR) -> list[str]:
     return lines
 
 
-def _html_label(r: dict[str, Any]) -> str:
-    """The escaped bar label: name, then reported / privileged / training / dirty / verified notes."""
+def _plot_label(r: dict[str, Any]) -> str:
+    """A plot's row label (plain text; the plot escapes it): name, then reported /
+    privileged / training / dirty / verified notes; ``$`` escaped from matplotlib's mathtext."""
     if r["reported"]:
-        return html.escape(_plain(r["agent"]) + " (reported)")
-    text = _plain(r["agent"]) + (" (privileged reference)" if r["privileged"] else "")
-    text += f" [{_plain(r['training'])}]" if r["training"] != "-" else ""
-    text += " [dirty]" if r["dirty"] else ""
-    text += f" [{_plain(r['verified'])}]" if r["verified"] else ""
-    return html.escape(text)
+        text = _plain(r["agent"]) + " (reported)"
+    else:
+        text = _plain(r["agent"]) + (" (privileged reference)" if r["privileged"] else "")
+        text += f" [{_plain(r['training'])}]" if r["training"] != "-" else ""
+        text += " [dirty]" if r["dirty"] else ""
+        text += f" [{_plain(r['verified'])}]" if r["verified"] else ""
+    return text.replace("$", r"\$")
 
 
-def _bar(i: int, r: dict[str, Any], bar_h: int, label_w: int, width: int) -> list[str]:
-    """The SVG elements of one row: label, bar, error bar and value."""
-    y = 10 + i * bar_h
-    out = [f"<text x='0' y='{y + 14}' font-size='12'>{_html_label(r)}</text>",
-           f"<rect class='{'rep' if r['reported'] else 'run'}' x='{label_w}' y='{y + 3}' "
-           f"width='{width * r['rate'] / 100:.1f}' height='{bar_h - 8}'/>"]
-    if isinstance(r["low"], (int, float)) and isinstance(r["high"], (int, float)):
-        x0, x1 = label_w + width * r["low"] / 100, label_w + width * r["high"] / 100
-        yc = y + bar_h / 2 - 1
-        out.append(f"<line x1='{x0:.1f}' x2='{x1:.1f}' y1='{yc}' y2='{yc}' stroke='black'/>"
-                   f"<line x1='{x0:.1f}' x2='{x0:.1f}' y1='{yc - 4}' y2='{yc + 4}' stroke='black'/>"
-                   f"<line x1='{x1:.1f}' x2='{x1:.1f}' y1='{yc - 4}' y2='{yc + 4}' stroke='black'/>")
-    out.append(f"<text x='{label_w + width + 8}' y='{y + 14}' font-size='12'>{_fmt(r['rate'])}</text>")
+def _figure(i: int, kind: str, svg: str, caption: str) -> str:
+    return (f"<figure class='plot' id='plot-{i}' data-kind='{kind}'>{svg}"
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _gain_results(root: Path) -> list[dict[str, Any]]:
+    """The committed write-gain analyses (``analyses/**/gains.json``), unreadable ones skipped with a warning."""
+    out = []
+    for path in sorted((root / "analyses").glob("**/gains.json")):
+        try:
+            doc = read_results(path)
+            if isinstance(doc, dict) and isinstance(doc.get("curve"), dict):
+                out.append(doc)
+        except SubmissionError as exc:
+            warnings.warn(f"{path} skipped: {exc}", LeaderboardWarning, stacklevel=2)
     return out
 
 
 def render_html(root: Path = DEFAULT_DIR) -> str:
+    """index.html: the plots of ``tfp_bench.plots`` (matplotlib, inline SVG), one success
+    plot per env and track, the executor's intervals, the committed gain analyses."""
+    from tfp_bench.plots import dt_plot, gains_plot, success_plot
+
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>tfp-bench leaderboard</title>",
              "<style>body{font-family:sans-serif;max-width:900px;margin:2em auto}"
-             "td,th{padding:2px 8px;text-align:left}.rep{fill:#bbb}.run{fill:#3a7bd5}</style></head><body>",
-             "<h1>tfp-bench leaderboard</h1><p>Success (%) with Wilson 95% error bars. Grey bars are numbers "
-             "reported in the TFP paper, not run here. [dirty]: evaluated from a working tree with uncommitted "
-             "changes; [verified ...]: seeds re-run by tfp-bench verify gave the same episodes.</p>"]
+             "figure{margin:1em 0}figcaption{font-size:small;color:#444}</style></head><body>",
+             "<h1>tfp-bench leaderboard</h1><p>Success (%) with Wilson 95% error bars, coloured by executor "
+             "schedule. Grey bars are numbers reported in the TFP paper, not run here. [dirty]: evaluated from a "
+             "working tree with uncommitted changes; [verified ...]: seeds re-run by tfp-bench verify gave the "
+             "same episodes. LEADERBOARD.md has the tables.</p>"]
+    n = 0
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):
-            bar_h, label_w, width = 22, 260, 400
-            svg = [f"<svg width='{label_w + width + 60}' height='{bar_h * len(rows) + 30}' role='img'>"]
-            for i, r in enumerate(rows):
-                svg += _bar(i, r, bar_h, label_w, width)
-            svg.append("</svg>")
-            parts.append(f"<h2>{html.escape(_plain(env_id))} &mdash; {html.escape(_plain(track))} track</h2>"
-                         + "".join(svg))
+            parts.append(f"<h2>{html.escape(_plain(env_id))} &mdash; {html.escape(_plain(track))} track</h2>")
+            labelled = [{**r, "label": _plot_label(r)} for r in rows]
+            title = f"{_plain(env_id)} ({_plain(track)})".replace("$", r"\$")
+            parts.append(_figure(n, "success", success_plot(labelled, title),
+                                 f"{len(rows)} rows: " + ", ".join(_plain(r["agent"]) for r in rows)))
+            n += 1
+    dts: dict[str, list[float]] = {}
+    for entry in load_entry_files(root):
+        dts.setdefault(entry.doc["executor"]["schedule"], []).extend(
+            float(e["dt_mean"]) for e in entry.doc["episodes"] if isinstance(e.get("dt_mean"), (int, float)))
+    if any(dts.values()):
+        parts.append("<h2>Executor intervals</h2>")
+        parts.append(_figure(n, "dt", dt_plot({k: v for k, v in dts.items() if v}),
+                             "per-episode mean dt of every measured episode, by executor schedule"))
+        n += 1
+    gains = _gain_results(root)
+    if gains:
+        parts.append("<h2>Write-gain event alignment</h2>")
+        parts.append(_figure(n, "gains", gains_plot(gains), "tfp-bench analyze gains, committed under analyses/"))
     parts.append("</body></html>")
     return "\n".join(parts)
 
