@@ -253,6 +253,8 @@ def test_videos_are_filmed_for_the_first_seeds_with_their_overlays(tmp_path):
     import imageio.v2 as imageio
 
     doc = evaluate(EvalConfig(env_id=ENV, agent="oracle", episodes=2, video=1), tmp_path / "v")
+    plain = evaluate(EvalConfig(env_id=ENV, agent="oracle", episodes=2), tmp_path / "plain")
+    assert doc["episodes"] == plain["episodes"]  # filming changes no episode
     seed = eval_seeds(1)[0]
     files = sorted(p.name for p in (tmp_path / "v" / "videos").iterdir())
     assert files == [f"{seed}.mp4"]

@@ -59,20 +59,22 @@ def _perturbed_problems(doc: Any) -> list[str]:
     return problems
 
 
-def _key(doc: dict[str, Any]) -> tuple[str, str, str]:
+def _key(doc: dict[str, Any]) -> tuple[str, str, str, str]:
+    """What makes perturbed and clean results one agent's: name, config hash, schedule and
+    the checkpoint's sha256 (a retrained checkpoint of the same config is another agent)."""
     a = doc["agent"]
-    return a["name"], a["config_hash"], doc["executor"]["schedule"]
+    return a["name"], a["config_hash"], doc["executor"]["schedule"], a.get("checkpoint_sha256") or "-"
 
 
 def robustness(root: Path = DEFAULT_DIR) -> dict[tuple[str, str], list[AgentRobustness]]:
     """(track, env id) -> the agents with perturbed entries there, by name."""
     clean = {(e.doc["track"], e.doc["env"]["id"], *_key(e.doc)): e.doc["summary"] for e in load_entry_files(root)}
-    groups: dict[tuple[str, str], dict[tuple[str, str, str], AgentRobustness]] = {}
+    groups: dict[tuple[str, str], dict[tuple[str, str, str, str], AgentRobustness]] = {}
     for e in load_perturbed_entries(root):
         doc = e.doc
         where = (doc["track"], doc["env"]["id"])
         key = _key(doc)
-        label = f"{doc['agent']['name']} ({training_label(doc['agent']['config'])}, {key[2]})"
+        label = f"{doc['agent']['name']} ({training_label(doc['agent']['config'])}, {key[2]}, checkpoint {key[3][:8]})"
         agent = groups.setdefault(where, {}).setdefault(key, AgentRobustness(label))
         s = clean.get((*where, *key))
         if s is not None:
