@@ -291,3 +291,15 @@ def test_the_analyze_commands_write_results_and_figures(checkpoints, tmp_path):
     r = CliRunner().invoke(app, ["analyze", "gains", str(tmp_path / "nowhere")])
     assert r.exit_code == 2 and "not a run folder" in r.output
     assert read_trace(tmp_path / "rec", eval_seeds(1)[0], True).queries > 0
+
+
+def test_eval_takes_the_recording_flags(tmp_path):
+    out = tmp_path / "e"
+    r = CliRunner().invoke(app, ["eval", "--agent", "oracle", "--env", ENV, "--episodes", "1", "--record-memory",
+                                 "--video", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    seed = eval_seeds(1)[0]
+    assert (out / "videos" / f"{seed}.mp4").stat().st_size > 10_000
+    assert read_trace(out, seed, True).names
+    r = CliRunner().invoke(app, ["eval", "--agent", "oracle", "--env", ENV, "--video", "-1", "--out", str(out)])
+    assert r.exit_code == 2 and "--video" in r.output and "greater than or equal to 0" in r.output

@@ -165,7 +165,7 @@ def test_evaluation_workers_do_not_import_training(demos, tmp_path):
 
     ck = train(demos, "tfp", tmp_path / "t.pt", TrainConfig(steps=1, batch_episodes=1, unroll=2), policy_overrides=TINY)
     code = ("import sys; from tfp_bench.evaluation import _init_worker, EvalConfig; "
-            f"_init_worker(EvalConfig(env_id='TFP/ObjectSwap-v0', agent='tfp', agent_options={{'checkpoint': {str(ck)!r}}})); "
+            f"_init_worker(EvalConfig(env_id='TFP/ObjectSwap-v0', agent='tfp', agent_options={{'checkpoint': {str(ck)!r}}}), {str(tmp_path / 'run')!r}); "
             "print(sorted(m for m in ('tfp_bench.training', 'tfp_bench.dataset') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
