@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 from .memory import MEMORIES, memory_spec
 
-#: the learned agents: one per memory (``memory.MEMORIES``)
+#: the built-in learned agents: one per row of ``memory.MEMORIES``
 AGENT_NAMES: tuple[str, ...] = tuple(MEMORIES)
 
 
@@ -15,7 +15,8 @@ class PolicyConfig:
     """The policy: observation encoder -> memory -> AdaLN flow-matching chunk decoder.
 
     Attributes:
-        memory: a key of ``memory.MEMORIES`` (the agent's name selects it).
+        memory: a memory name (``memory.memory_spec``: a key of ``MEMORIES``, a plugin's
+            name or a ``package.module:Class`` target); the agent's name selects it.
         d_h: belief size (256 as in the paper; 0 for a memory that is not stateful,
             ``reactive``).
         d_x: observation summary size.
@@ -50,8 +51,10 @@ class PolicyConfig:
     arm_dims: int = 6
 
     def __post_init__(self) -> None:
-        if self.memory not in MEMORIES:
-            raise ValueError(f"PolicyConfig.memory: unknown {self.memory!r}; valid: {', '.join(MEMORIES)}")
+        try:
+            memory_spec(self.memory)
+        except ValueError as exc:
+            raise ValueError(f"PolicyConfig.memory: {exc}") from exc
         for name in ("d_x", "enc_hidden", "instr_dim", "dec_width", "dec_blocks", "horizon", "action_dim",
                      "euler_steps", "max_tokens"):
             if getattr(self, name) < 1:
@@ -69,9 +72,8 @@ class PolicyConfig:
 
 
 def config_for(agent: str, **overrides) -> PolicyConfig:
-    """The PolicyConfig of a named learned agent (a key of ``MEMORIES``)."""
-    if agent not in MEMORIES:
-        raise ValueError(f"unknown agent {agent!r}; valid memory agents: {', '.join(MEMORIES)}")
+    """The PolicyConfig of a named learned agent (a memory name of ``memory.memory_spec``)."""
+    memory_spec(agent)  # an unknown name fails here, listing the valid ones
     base: dict = {"memory": agent}
     if not memory_spec(agent).stateful:
         base["d_h"] = 0

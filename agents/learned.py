@@ -1,5 +1,5 @@
 """The learned memory agents as :class:`tfp_bench.agent.Agent` s, loaded from a checkpoint:
-one agent per row of ``memory.MEMORIES`` (``learned_agent_class``)."""
+one agent per memory (``memory.memory_spec``; ``learned_agent_class``)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from tfp_bench.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint
 from tfp_bench.protocol import SAMPLE_STREAM, stream
 
 from .features import flatten_state, tokenize
-from .memory import MEMORIES
+from .memory import memory_spec
 from .model import MemoryPolicy
 
 
@@ -106,9 +106,12 @@ class LearnedAgent(Agent):
 
 @cache
 def learned_agent_class(memory: str) -> type[LearnedAgent]:
-    """The agent class of a memory in ``MEMORIES`` (one class per memory, made once)."""
-    if memory not in MEMORIES:
-        raise ValueError(f"unknown learned agent {memory!r}; valid: {', '.join(MEMORIES)}")
-    name = "".join(part.title() for part in memory.split("-")) + "Agent"
-    return type(name, (LearnedAgent,), {"memory_kind": memory, "__module__": __name__,
-                                        "__doc__": f"The {memory!r} memory agent: {MEMORIES[memory].summary}."})
+    """The agent class of a memory (``memory.memory_spec``: built-in, plugin or
+    ``package.module:Class``), one class per memory, made once."""
+    try:
+        spec = memory_spec(memory)
+    except ValueError as exc:
+        raise ValueError(f"unknown learned agent {memory!r}: {exc}") from exc
+    name = "".join(ch for ch in memory.replace("-", " ").replace(".", " ").replace(":", " ").title() if ch.isalnum())
+    return type(name + "Agent", (LearnedAgent,), {"memory_kind": memory, "__module__": __name__,
+                                                  "__doc__": f"The {memory!r} memory agent: {spec.summary}."})

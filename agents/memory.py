@@ -9,7 +9,11 @@ constant in seconds where the memory has one; the event-alignment analysis
 
 ``MEMORIES`` is the one table of memories: each row is a built-in learned agent of the
 same name (its config, its agent class, its CLI name and its tests derive from the row).
-Adding a memory is one small module here and one row.
+Adding a memory is one small module here and one row. A memory from another package
+plugs in without touching this one: an entry point in the group ``tfp_bench.memories``
+names its class (the agent is then called by the entry point's name), or the agent is
+called by the class's ``package.module:Class`` target (``--memory`` on the CLI);
+``memory_spec`` resolves all three.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 
 import torch
 from torch import nn
@@ -199,11 +204,73 @@ MEMORIES: dict[str, MemorySpec] = {
 }
 
 
+#: the entry-point group through which another package adds a memory:
+#: ``[project.entry-points."tfp_bench.memories"] leaky = "mypkg.memory:LeakyMemory"``
+ENTRY_POINT_GROUP = "tfp_bench.memories"
+
+
+def plugin_memories() -> dict[str, str]:
+    """Memory name -> ``module:Class`` of the installed entry points (a built-in name wins)."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in MEMORIES}
+
+
+def memory_names() -> tuple[str, ...]:
+    """The built-in memories, then the installed plugins'."""
+    return (*MEMORIES, *sorted(plugin_memories()))
+
+
+def is_memory_target(obj: object) -> bool:
+    """Whether ``obj`` (what a ``module:Class`` target names) is a memory: a
+    :class:`MemorySpec`, or an ``nn.Module`` subclass with a ``step`` method."""
+    return isinstance(obj, MemorySpec) or (isinstance(obj, type) and issubclass(obj, nn.Module)
+                                           and callable(getattr(obj, "step", None)))
+
+
+@cache
+def spec_from_target(target: str) -> MemorySpec:
+    """The row of a memory named by ``package.module:Class``: a :class:`MemorySpec` object
+    as it is, or an ``nn.Module`` class built as ``Class(d_x, d_h)`` whose ``step(x, h, dt)``
+    gives the new belief (class attributes ``uses_dt`` (default True) and ``stateful``
+    (default True) fill the row). ValueError says what could not be loaded."""
+    import importlib
+
+    module, _, attr = target.partition(":")
+    if not module or not attr:
+        raise ValueError(f"a memory target must look like 'package.module:Class', got {target!r}")
+    try:
+        obj = importlib.import_module(module)
+    except ImportError as exc:
+        raise ValueError(f"cannot import memory module {module!r} (from {target!r}): {exc}") from exc
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"module {module!r} has no attribute {attr!r} (from {target!r})")
+        obj = getattr(obj, part)
+    if isinstance(obj, MemorySpec):
+        return obj
+    if not is_memory_target(obj):
+        raise ValueError(f"{target!r} names {getattr(obj, '__name__', type(obj).__name__)}, which is neither a "
+                         "MemorySpec nor an nn.Module class with step(x, h, dt) -> h")
+    cls = obj
+    summary = ((cls.__doc__ or "").strip().splitlines() or [f"memory {target}"])[0]
+    return MemorySpec(lambda d_x, d_h, dt0: cls(d_x, d_h), bool(getattr(cls, "uses_dt", True)), summary,
+                      stateful=bool(getattr(cls, "stateful", True)))
+
+
 def memory_spec(kind: str) -> MemorySpec:
-    """The row of a memory, or ValueError listing the valid ones."""
-    if kind not in MEMORIES:
-        raise ValueError(f"unknown memory {kind!r}; valid: {', '.join(MEMORIES)}")
-    return MEMORIES[kind]
+    """The row of a memory: a built-in name, an installed plugin's name (entry-point group
+    ``tfp_bench.memories``) or a ``package.module:Class`` target; ValueError listing the
+    valid names otherwise."""
+    if kind in MEMORIES:
+        return MEMORIES[kind]
+    plugins = plugin_memories()
+    if kind in plugins:
+        return spec_from_target(plugins[kind])
+    if ":" in kind:
+        return spec_from_target(kind)
+    raise ValueError(f"unknown memory {kind!r}; valid: {', '.join((*MEMORIES, *sorted(plugins)))} "
+                     "(or 'package.module:Class')")
 
 
 def build_memory(kind: str, d_x: int, d_h: int, nominal_dt: float) -> nn.Module:

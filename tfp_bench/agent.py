@@ -13,6 +13,8 @@ An agent is driven once per query by the executor's loop::
 see ``tfp_bench.executor``). Agents written outside this repository plug in through a
 Python entry point in the group ``tfp_bench.agents`` (``name = "pkg.module:Class"``) or
 directly as ``--agent pkg.module:Class``; the class is called with an ``AgentContext``.
+A memory module from another package (entry-point group ``tfp_bench.memories``, or its
+``pkg.module:Class`` given as ``--memory``) makes a learned agent of the shared policy.
 The interface is per episode (batch 1), so that evaluation workers stay independent and
 resumable; the harness wraps an agent as a TensorDict module (``harness.AgentPolicy``).
 """
@@ -126,10 +128,26 @@ LEARNED_AGENT = "tfp_bench.agents.learned:LearnedAgent"
 
 
 def learned_agent_names() -> tuple[str, ...]:
-    """The built-in learned agents: one per memory of ``MEMORIES`` (imports torch)."""
-    from tfp_bench.agents.memory import MEMORIES
+    """The learned agents by name: one per memory of ``MEMORIES``, then one per memory of
+    another package's entry point (group ``tfp_bench.memories``; imports torch)."""
+    from tfp_bench.agents.memory import memory_names
 
-    return tuple(MEMORIES)
+    return memory_names()
+
+
+def is_learned(name: str) -> bool:
+    """Whether ``name`` is a learned agent: a memory's name, or a ``package.module:Class``
+    target naming a memory (then the shared policy is trained with that memory)."""
+    if name in learned_agent_names():
+        return True
+    if ":" not in name:
+        return False
+    from tfp_bench.agents.memory import is_memory_target
+
+    try:
+        return is_memory_target(_load(name))
+    except ValueError:
+        return False
 
 
 def available_agents() -> dict[str, str]:
@@ -157,8 +175,9 @@ def _load(target: str) -> Callable[[AgentContext], Agent]:
 
 
 def resolve_agent(name: str) -> Callable[[AgentContext], Agent]:
-    """The agent class for a registered name or a ``module:Class`` target."""
-    if name in learned_agent_names():
+    """The agent class for a registered name or a ``module:Class`` target (an Agent class,
+    or a memory class, which makes the learned agent of that memory)."""
+    if is_learned(name):
         from tfp_bench.agents.learned import learned_agent_class
 
         return learned_agent_class(name)

@@ -38,7 +38,7 @@ def default_path(agent: str, env_id: str, track: str, budget: str = "quick", see
         >>> default_path("tfp", "TFP/ObjectSwap-v0", "state", "large", 0).name
         'TFP_ObjectSwap-v0__state__tfp__large__seed0.pt'
     """
-    return Path(root) / f"{env_id.replace('/', '_')}__{track}__{agent}__{budget}__seed{int(seed)}.pt"
+    return Path(root) / f"{env_id.replace('/', '_')}__{track}__{agent.replace(':', '_')}__{budget}__seed{int(seed)}.pt"
 
 
 def legacy_path(agent: str, env_id: str, track: str, root: Path = DEFAULT_DIR) -> Path:

@@ -72,9 +72,9 @@ def _results_table(doc: dict) -> Table:
 
 
 def _is_learned(agent: str) -> bool:
-    from tfp_bench.agent import learned_agent_names
+    from tfp_bench.agent import is_learned
 
-    return agent in learned_agent_names()
+    return is_learned(agent)
 
 
 def _run_dir(agent: str, env_id: str, track: str, schedule: str, budget: str = DEFAULT_BUDGET,
@@ -123,6 +123,9 @@ TrainSeedOpt = typer.Option(TRAIN.seed, "--train-seed", help="training seed of a
 NoiseOpt = typer.Option(None, "--noise-scale", min=0.0, help="learned agents: scale of the flow sampler's initial "
                         "noise (default 1, sampling the learned distribution; 0 integrates from its mean: one "
                         "central chunk); recorded in the results when not 1")
+MemoryOpt = typer.Option("", "--memory", help="a memory from another package, package.module:Class (an nn.Module "
+                         "with step(x, h, dt) -> h, built as Class(d_x, d_h)): the shared policy with that memory, "
+                         "named by the target; instead of --agent")
 RecordMemoryOpt = typer.Option(False, "--record-memory", help="write each episode's memory trace (belief, gates, "
                                "the env's privileged events) into the run folder, for `tfp-bench analyze`")
 VideoOpt = typer.Option(0, "--video", min=0, help="film the first N test episodes into <run folder>/videos/<seed>.mp4")
@@ -145,3 +148,20 @@ def _leaderboard_root(root: str, must_exist: bool) -> Path:
     except ValueError as exc:
         _fail(str(exc))
     return path
+
+
+def _agent_or_memory(agent: str, memory: str, default: str = "") -> str:
+    """The agent a command runs: ``--agent``, or the learned agent of ``--memory``'s target."""
+    if not memory:
+        if not agent:
+            _fail("give --agent NAME (see `tfp-bench list`) or --memory package.module:Class")
+        return agent
+    if agent and agent != default:
+        _fail(f"give --agent or --memory, not both (got --agent {agent!r} and --memory {memory!r})")
+    from tfp_bench.agents.memory import spec_from_target
+
+    try:
+        spec_from_target(memory)
+    except ValueError as exc:
+        _fail(f"--memory: {exc}")
+    return memory

@@ -21,7 +21,7 @@ from .common import _fail, app, console
 def list_() -> None:
     """List environments, agents (with their memories) and executor schedules."""
     from tfp_bench.agent import available_agents
-    from tfp_bench.agents.memory import MEMORIES
+    from tfp_bench.agents.memory import memory_names, memory_spec
     from tfp_bench.envs import TASKS
 
     table = Table(title="environments (`tfp-bench describe ID` prints a task's description)")
@@ -34,7 +34,7 @@ def list_() -> None:
     for col in ("name", "built by", "memory"):
         agents.add_column(col, no_wrap=col == "name", overflow="fold")
     for name, target in sorted(available_agents().items()):
-        mem = MEMORIES.get(name)
+        mem = memory_spec(name) if name in memory_names() else None
         agents.add_row(name, escape(target), "" if mem is None else
                        f"{mem.summary} ({'reads dt' if mem.uses_dt else 'ignores dt'})")
     console.print(agents)

@@ -18,9 +18,10 @@ from tfp_bench.train_config import MODES, TrainConfig
 from . import common
 
 RUN_WORKERS = 2  # `run` is the one-command path: it uses both cores of a laptop-class machine
-from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, NoiseOpt, PerturbOpt,
-                     RecordMemoryOpt, SchedOpt, VideoOpt, TrackOpt, TrainSeedOpt, _agent_options, _executor, _fail, _is_learned, _leaderboard_root, _results_table,
-                     _run_dir, app, console)
+from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, EpisodesOpt, MemoryOpt, NoiseOpt,
+                     PerturbOpt, RecordMemoryOpt, SchedOpt, TrackOpt, TrainSeedOpt, VideoOpt, _agent_options,
+                     _agent_or_memory, _executor, _fail, _is_learned, _leaderboard_root, _results_table, _run_dir,
+                     app, console)
 
 
 def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: ExecutorConfig, workers: int,
@@ -63,7 +64,8 @@ def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: Exec
 
 
 @app.command("eval")
-def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.module:Class"),
+def eval_(agent: str = typer.Option("", "--agent", help="agent name or package.module:Class"),
+          memory: str = MemoryOpt,
           env_id: str = EnvOpt, track: str = TrackOpt,
           episodes: int = EpisodesOpt,
           schedule: str = SchedOpt, horizon: int = typer.Option(EXEC.horizon, min=1, help="chunk horizon H"),
@@ -77,6 +79,7 @@ def eval_(agent: str = typer.Option(..., "--agent", help="agent name or package.
           out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>...)")) -> None:
     """Evaluate an agent on the protocol's test seeds; resumable; writes results.json (one
     run per --perturb, clean without)."""
+    agent = _agent_or_memory(agent, memory)
     conditions = _perturbations(perturb)
     if out and len(conditions) > 1:
         _fail("--out names one run folder; give one --perturb with it, or leave --out out for a sweep")
@@ -178,8 +181,9 @@ def _check_training_args(agent: str, env_id: str, track: str, budget: str | None
     from tfp_bench.envs import check_obs_mode
     from tfp_bench.training import resolve_device
 
-    if agent not in learned_agent_names():
-        _fail(f"unknown agent {agent!r} for training; valid: {', '.join(learned_agent_names())}")
+    if not _is_learned(agent):
+        _fail(f"unknown agent {agent!r} for training; valid: {', '.join(learned_agent_names())} (or a memory "
+              "as --memory package.module:Class)")
     try:
         check_obs_mode(env_id, track)
         get_budget(budget or DEFAULT_BUDGET)
@@ -202,7 +206,8 @@ def _set_aside(run_dir: Path) -> None:
 
 
 @app.command("train")
-def train_(agent: str = typer.Option(..., "--agent", help="a learned agent (see `tfp-bench list`)"),
+def train_(agent: str = typer.Option("", "--agent", help="a learned agent (see `tfp-bench list`)"),
+           memory: str = MemoryOpt,
            env_id: str = EnvOpt, track: str = TrackOpt,
            budget: str | None = BudgetOpt,
            steps: int = typer.Option(0, min=0, help="override the budget's optimiser steps"),
@@ -214,6 +219,7 @@ def train_(agent: str = typer.Option(..., "--agent", help="a learned agent (see 
     """Train a memory agent by imitation on the scripted expert's demos (collected if missing)."""
     from tfp_bench.checkpoint import default_path
 
+    agent = _agent_or_memory(agent, memory)
     budget = _check_training_args(agent, env_id, track, budget, device)
     path = Path(out) if out else default_path(agent, env_id, track, budget_label(budget, steps), seed, common.OUT.checkpoints)
     if path.is_dir():
@@ -227,6 +233,7 @@ def train_(agent: str = typer.Option(..., "--agent", help="a learned agent (see 
 
 @app.command("run")
 def run(agent: str = typer.Option("oracle", "--agent", help="agent name or package.module:Class"),
+        memory: str = MemoryOpt,
         env_id: str = EnvOpt, track: str = TrackOpt,
         episodes: int = EpisodesOpt,
         schedule: str = SchedOpt, workers: int = typer.Option(RUN_WORKERS, min=1, help="worker processes"),
@@ -242,6 +249,7 @@ def run(agent: str = typer.Option("oracle", "--agent", help="agent name or packa
     from tfp_bench.envs import check_obs_mode
     from tfp_bench.leaderboard import SubmissionError, render, submit
 
+    agent = _agent_or_memory(agent, memory, default="oracle")
     executor = _executor(schedule)
     conditions = _perturbations(perturb)
     root = _leaderboard_root(leaderboard_dir, must_exist=False)
