@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from .memory import MEMORIES, memory_spec
+from .memory import MEMORIES, memory_names, memory_spec
 
 #: the built-in learned agents: one per row of ``memory.MEMORIES``
 AGENT_NAMES: tuple[str, ...] = tuple(MEMORIES)
@@ -73,7 +73,13 @@ class PolicyConfig:
 
 def config_for(agent: str, **overrides) -> PolicyConfig:
     """The PolicyConfig of a named learned agent (a memory name of ``memory.memory_spec``)."""
-    memory_spec(agent)  # an unknown name fails here, listing the valid ones
+    try:
+        memory_spec(agent)
+    except ValueError as exc:
+        if ":" in agent:  # a target that does not load: its own message says why
+            raise
+        raise ValueError(f"unknown agent {agent!r}; valid memory agents: {', '.join(memory_names())} "
+                         "(or a memory's 'package.module:Class')") from exc
     base: dict = {"memory": agent}
     if not memory_spec(agent).stateful:
         base["d_h"] = 0
