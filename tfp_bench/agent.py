@@ -115,7 +115,7 @@ class AgentError(ValueError):
 
 
 # ------------------------------------------------------------------ registry
-#: the scripted reference agents; the learned ones are one per row of
+#: the scripted reference agents and the policy-server client; the learned ones are one per row of
 #: ``tfp_bench.agents.memory.MEMORIES`` (``learned_agent_names``)
 SCRIPTED_AGENTS: dict[str, str] = {
     "oracle": "tfp_bench.agents.scripted:OracleAgent",
@@ -123,6 +123,8 @@ SCRIPTED_AGENTS: dict[str, str] = {
     "intercept-ref": "tfp_bench.agents.intercept:InterceptReference",
     "intercept-ref-nodt": "tfp_bench.agents.intercept:InterceptReferenceNoDt",
     "intercept-memoryless": "tfp_bench.agents.intercept:InterceptMemoryless",
+    # not scripted: the client of a policy server (``tfp-bench serve``), with option remote = ws://host:port
+    "remote": "tfp_bench.agents.remote:RemoteAgent",
 }
 LEARNED_AGENT = "tfp_bench.agents.learned:LearnedAgent"
 

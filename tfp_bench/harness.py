@@ -159,3 +159,6 @@ class Session:
 
     def close(self) -> None:
         self.env.close()
+        close = getattr(self.agent, "close", None)  # an agent holding a connection (RemoteAgent)
+        if callable(close):
+            close()

@@ -27,10 +27,11 @@ from .common import (DEFAULT_BUDGET, EXEC, TRAIN, BudgetOpt, DeviceOpt, EnvOpt, 
 def _evaluate(env_id: str, agent: str, track: str, episodes: int, executor: ExecutorConfig, workers: int,
               out: str = "", checkpoint: str = "", budget: str | None = None, train_seed: int = TRAIN.seed,
               noise_scale: float | None = None, perturbation: str | None = None, record_memory: bool = False,
-              video: int = 0):
+              video: int = 0, remote: str = "", remote_timeout: float | None = None):
     from tfp_bench.evaluation import evaluate, load_records
 
     options = _agent_options(agent, checkpoint, budget, train_seed, noise_scale)
+    options.update(_remote_options(agent, remote, remote_timeout))
     try:
         cfg = EvalConfig(env_id=env_id, agent=agent, track=track, episodes=episodes,
                          executor=executor, workers=workers, agent_options=options, perturbation=perturbation,
@@ -76,6 +77,10 @@ def eval_(agent: str = typer.Option("", "--agent", help="agent name or package.m
                                          "`tfp-bench train` wrote for --budget and --train-seed)"),
           budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
           perturb: list[str] = PerturbOpt, record_memory: bool = RecordMemoryOpt, video: int = VideoOpt,
+          remote: str = typer.Option("", "--remote", help="with --agent remote: the policy server's ws://host:port "
+                                     "(`tfp-bench serve`)"),
+          remote_timeout: float = typer.Option(None, "--remote-timeout", min=0.001, help="seconds to wait for the "
+                                               "policy server (default 30)"),
           out: str = typer.Option("", help="run folder (default runs/<agent>__<env>__<track>__<schedule>...)")) -> None:
     """Evaluate an agent on the protocol's test seeds; resumable; writes results.json (one
     run per --perturb, clean without)."""
@@ -85,7 +90,41 @@ def eval_(agent: str = typer.Option("", "--agent", help="agent name or package.m
         _fail("--out names one run folder; give one --perturb with it, or leave --out out for a sweep")
     for p in conditions:
         _evaluate(env_id, agent, track, episodes, _executor(schedule, horizon, e_min), workers, out, checkpoint,
-                  budget, train_seed, noise_scale, p, record_memory, video)
+                  budget, train_seed, noise_scale, p, record_memory, video, remote, remote_timeout)
+
+
+def _remote_options(agent: str, remote: str, timeout: float | None) -> dict:
+    """``--remote``/``--remote-timeout`` as the remote agent's options (an error for another agent)."""
+    if agent != "remote":
+        if remote or timeout is not None:
+            _fail(f"--remote and --remote-timeout are for --agent remote, got --agent {agent!r}")
+        return {}
+    if not remote:
+        _fail("--agent remote needs --remote ws://host:port (a running `tfp-bench serve`)")
+    return {"remote": remote, **({} if timeout is None else {"timeout": float(timeout)})}
+
+
+@app.command("serve")
+def serve_(agent: str = typer.Option("", "--agent", help="the agent to serve (see `tfp-bench list`)"),
+           memory: str = MemoryOpt,
+           checkpoint: str = typer.Option("", help="weights of a learned agent (default: the checkpoint that "
+                                          "`tfp-bench train` wrote for --budget and --train-seed, found by the "
+                                          "client's env and track)"),
+           budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
+           host: str = typer.Option("127.0.0.1", help="address to listen on"),
+           port: int = typer.Option(8000, min=0, max=65535, help="port (0: any free one, printed)")) -> None:
+    """Serve an agent over a websocket (openpi-style msgpack), for `eval --agent remote
+    --remote ws://HOST:PORT` on other machines; one agent per connection."""
+    from tfp_bench.policy_server import serve
+
+    agent = _agent_or_memory(agent, memory)
+    if agent == "remote":
+        _fail("the remote agent cannot be served (it is the client)")
+    options = _agent_options(agent, checkpoint, budget, train_seed, noise_scale)
+    try:
+        serve(agent, options, host, port, ready=lambda url: print(f"serving {agent} on {url}", flush=True))
+    except OSError as exc:
+        _fail(f"cannot listen on {host}:{port}: {exc}")
 
 
 def _perturbations(values: list[str]) -> list[str | None]:
