@@ -212,6 +212,21 @@ def test_the_interval_widens_with_unequal_rollouts_and_a_lag_after_the_event():
     assert lo == pytest.approx(6.0, rel=1e-2) and hi == pytest.approx(21.0, rel=1e-2)
 
 
+def test_the_shuffled_label_control_tells_events_from_activity():
+    # spikes only at the events: real labels beat labels shuffled over the same span
+    res = analyze_gains([_synthetic(0, 120, [20, 50, 80, 100], lead=0, jump=0.1)], GainConfig(bootstrap=20))
+    assert res["event_vs_shuffled"] > 1.5 and res["shuffled_p"] < 0.05
+    # the same spikes at queries the labels do not mark: the far baseline still sees a
+    # busy-against-idle ratio, the shuffled control sees nothing special at the labels
+    busy = _synthetic(0, 120, [20, 50, 80, 100], lead=0, jump=0.0)
+    g = busy.data["g"].clone()
+    for q in range(24, 100, 3):  # activity all over the span, not at the labels
+        g[q:] += 0.05
+    moved = Trace(0, busy.data.clone().update({"g": g}), busy.names, True, {})
+    res = analyze_gains([moved], GainConfig(bootstrap=20))
+    assert res["ratio"] > 2 and res["event_vs_shuffled"] < 1.2 and res["shuffled_p"] > 0.05
+
+
 def test_a_constant_gate_has_no_ratio():
     tr = _synthetic(0, 40, [20], lead=0, jump=0.0, slope=0.0)
     res = analyze_gains([tr], GainConfig(bootstrap=10))

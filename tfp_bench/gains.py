@@ -13,6 +13,14 @@ rollout at a time). Because a maximum over 2W+1 queries exceeds a typical single
 even without events, the width-matched control divides by the mean maximum over
 (2W+1)-query windows that lie wholly in the baseline instead (None where a rollout is
 too short to hold one).
+
+Both baselines lie far from events, which on the A1 tasks means mostly where the arm
+is idle (before the first grasp, after the task is done): they measure "busy against
+idle" as much as alignment with events. The shuffled-label control asks the sharper
+question. In each rollout it puts as many pseudo-events as the rollout has events at
+random queries between its first and last event, and takes the same peak statistic,
+``shuffles`` times. It reports the mean shuffled peak, the ratio of the real peak to it,
+and the permutation p-value (the share of shuffles whose mean peak reaches the real one).
 """
 
 from __future__ import annotations
@@ -29,8 +37,9 @@ from tfp_bench.memory_trace import Trace
 @dataclass(frozen=True)
 class GainConfig:
     """Attributes: window W (queries each side of an event), exclude X (the baseline keeps
-    queries farther than X from every event), bootstrap resamples, seed of the bootstrap,
-    curve half-width of the aligned mean curve (queries), gate the trace entry read."""
+    queries farther than X from every event), bootstrap resamples, seed of the bootstrap
+    and of the shuffles, curve half-width of the aligned mean curve (queries), gate the
+    trace entry read, shuffles of the shuffled-label control."""
 
     window: int = 6
     exclude: int = 8
@@ -38,6 +47,7 @@ class GainConfig:
     seed: int = 0
     curve: int = 12
     gate: str = "g"
+    shuffles: int = 200
 
     def __post_init__(self) -> None:
         for name in ("window", "exclude", "curve"):
@@ -45,6 +55,8 @@ class GainConfig:
                 raise ValueError(f"GainConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.bootstrap < 1:
             raise ValueError(f"GainConfig.bootstrap must be >= 1, got {self.bootstrap}")
+        if self.shuffles < 1:
+            raise ValueError(f"GainConfig.shuffles must be >= 1, got {self.shuffles}")
 
 
 def gain_changes(g: np.ndarray) -> np.ndarray:
@@ -117,6 +129,25 @@ def _bootstrap(parts: list[RolloutAlignment], key: str, cfg: GainConfig) -> list
     return [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
 
 
+def _peak_mean(rollouts: list[tuple[np.ndarray, np.ndarray]], w: int) -> float:
+    peaks = [np.nanmax(d[max(1, e - w):min(len(d) - 1, e + w) + 1]) for d, events in rollouts for e in events]
+    return float(np.mean(peaks))
+
+
+def shuffled_control(rollouts: list[tuple[np.ndarray, np.ndarray]], cfg: GainConfig) -> dict[str, Any]:
+    """The shuffled-label control (module doc) over (D, event instants) per rollout."""
+    rng = np.random.default_rng(cfg.seed + 1)
+    real = _peak_mean(rollouts, cfg.window)
+    spans = [(d, int(ev.min()), int(ev.max()), len(ev)) for d, ev in rollouts if len(ev)]
+    means = []
+    for _ in range(cfg.shuffles):
+        fake = [(d, rng.integers(lo, hi + 1, n)) for d, lo, hi, n in spans]
+        means.append(_peak_mean(fake, cfg.window))
+    means = np.asarray(means)
+    return {"shuffled_peak_mean": float(means.mean()), "event_vs_shuffled": float(real / means.mean()),
+            "shuffled_p": float((np.sum(means >= real) + 1) / (len(means) + 1)), "shuffles": cfg.shuffles}
+
+
 def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[str, Any]:
     """The event-alignment result over ``traces`` (a JSON-ready dict; see the module doc).
 
@@ -124,7 +155,7 @@ def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[s
     evaluated without ``--record-memory``) or hold no event."""
     if not traces:
         raise ValueError("no rollouts to analyse (with successful_only, none of the episodes succeeded)")
-    parts, kinds = [], Counter()
+    parts, kinds, rollouts = [], Counter(), []
     for tr in traces:
         g = tr.get(cfg.gate)
         if g is None:
@@ -134,7 +165,9 @@ def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[s
         events = event_instants(tr.event_queries(), tr.queries)
         labels = tr.event_queries()
         kinds.update(name.split(":")[0] for name, q in zip(tr.names, labels) if 1 <= q <= tr.queries - 1)
-        parts.append(align_rollout(gain_changes(g), events, cfg))
+        d = gain_changes(g)
+        parts.append(align_rollout(d, events, cfg))
+        rollouts.append((d, events))
     n_events = int(sum(len(p.peaks) for p in parts))
     if n_events == 0:
         raise ValueError(f"the {len(traces)} rollouts hold no event with a query after it; nothing to align on")
@@ -158,6 +191,7 @@ def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[s
         "matched_ratio_ci95": _bootstrap(parts, "baseline_windows", cfg) if matched is not None else None,
         "lag_mean": float(lags.mean()), "lag_median": float(np.median(lags)),
         "gate_constant": constant,
+        **shuffled_control(rollouts, cfg),
         "curve": {"offsets": list(range(-cfg.curve, cfg.curve + 1)), "mean": _curve_mean(curves)},
     }
 

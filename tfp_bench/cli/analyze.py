@@ -63,7 +63,8 @@ def gains_(runs: list[str] = typer.Argument(..., help="run folders evaluated wit
     matched = result["matched_ratio"]
     console.print(f"{result['label']}: {result['events']} events in {result['rollouts']} rollouts; ratio {ratio}; "
                   f"width-matched {'n/a' if matched is None else f'{matched:.2f}x'}; peak lag "
-                  f"{result['lag_mean']:+.2f} queries (mean), {result['lag_median']:+.1f} (median)")
+                  f"{result['lag_mean']:+.2f} queries (mean), {result['lag_median']:+.1f} (median); against "
+                  f"shuffled labels {result['event_vs_shuffled']:.2f}x (p = {result['shuffled_p']:.3f})")
     console.print(f"wrote {dest / 'gains.json'} and {fig}")
 
 
