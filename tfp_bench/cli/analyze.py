@@ -74,6 +74,8 @@ def intervention_(run: str = typer.Argument(..., help="a run folder evaluated wi
                                            "one with enough queries)"),
                   timesteps: int = typer.Option(25, min=2, help="consecutive queries whose beliefs are swapped in"),
                   noise_seed: int = typer.Option(0, help="seed of the flow noise shared by every decode"),
+                  checkpoint: str = typer.Option("", help="the weights (default: the path the trace recorded, "
+                                                 "checked against the run's sha256 either way)"),
                   out: str = typer.Option("", help="output folder (default <run>/analysis)")) -> None:
     """Same-observation hidden-state intervention: decode one observation with the beliefs
     of consecutive queries and the same noise; writes intervention.json and .png."""
@@ -97,7 +99,7 @@ def intervention_(run: str = typer.Argument(..., help="a run folder evaluated wi
             if not picked:
                 raise ValueError(f"no episode of {run} has {timesteps} queries")
         trace = picked[0]
-        ck_path = trace.meta.get("checkpoint")
+        ck_path = checkpoint or trace.meta.get("checkpoint")
         if not ck_path:
             raise ValueError(f"the trace of {run} names no checkpoint: the intervention needs a learned agent")
         stored = json.loads((Path(run) / "run.json").read_text()).get("checkpoint_sha256")
@@ -105,7 +107,9 @@ def intervention_(run: str = typer.Argument(..., help="a run folder evaluated wi
             raise ValueError(f"checkpoint {ck_path} is not the one {run} was evaluated with (sha256 differs)")
         policy = MemoryPolicy.from_checkpoint(load_checkpoint(ck_path)).eval()
         result = analyze_intervention(policy, trace, cfg)
-    except (ValueError, OSError) as exc:
+    except OSError as exc:
+        _fail(f"{exc}; give the weights with --checkpoint")
+    except ValueError as exc:
         _fail(str(exc))
     label = _run_label(Path(run))
     result = {"run": str(run), "label": label, **result}
