@@ -27,14 +27,19 @@ def gain_figure(result: dict[str, Any], path: str | Path, title: str = "") -> Pa
     fig, ax = plt.subplots(figsize=(5.0, 3.0), dpi=120)
     ax.axvspan(-w, w, color="0.92", label=f"peak window (+-{w})")
     ax.plot(offs, mean, marker="o", ms=3, color="C0", label="mean D around events")
+    if result.get("curve_shuffled"):
+        ax.plot(offs, [float("nan") if v is None else v for v in result["curve_shuffled"]], color="0.5", ls=":",
+                label="around shuffled labels")
     if result.get("baseline_mean") is not None:
         ax.axhline(result["baseline_mean"], color="C3", ls="--", label="far non-event baseline")
     ax.axvline(0, color="0.4", lw=0.8)
     ax.set_xlabel("queries from the event label")
     ax.set_ylabel("D = mean |g_t - g_t-1|")
-    ratio = result.get("ratio")
-    ax.set_title(title + (f"  ratio {ratio:.2f}x" if ratio is not None else ""), fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
+    ratio, shuffled = result.get("ratio"), result.get("event_vs_shuffled")
+    sub = ([f"{ratio:.1f}x the far baseline"] if ratio is not None else []) + (
+        [f"{shuffled:.2f}x shuffled labels (p = {result['shuffled_p']:.2f})"] if shuffled is not None else [])
+    ax.set_title(title + ("\n" + ", ".join(sub) if sub else ""), fontsize=8)
+    ax.legend(fontsize=6.5, loc="lower left")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

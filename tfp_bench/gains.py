@@ -139,13 +139,15 @@ def shuffled_control(rollouts: list[tuple[np.ndarray, np.ndarray]], cfg: GainCon
     rng = np.random.default_rng(cfg.seed + 1)
     real = _peak_mean(rollouts, cfg.window)
     spans = [(d, int(ev.min()), int(ev.max()), len(ev)) for d, ev in rollouts if len(ev)]
-    means = []
+    means, curves = [], []
     for _ in range(cfg.shuffles):
         fake = [(d, rng.integers(lo, hi + 1, n)) for d, lo, hi, n in spans]
         means.append(_peak_mean(fake, cfg.window))
+        curves += [align_rollout(d, ev, cfg).curves for d, ev in fake]
     means = np.asarray(means)
     return {"shuffled_peak_mean": float(means.mean()), "event_vs_shuffled": float(real / means.mean()),
-            "shuffled_p": float((np.sum(means >= real) + 1) / (len(means) + 1)), "shuffles": cfg.shuffles}
+            "shuffled_p": float((np.sum(means >= real) + 1) / (len(means) + 1)), "shuffles": cfg.shuffles,
+            "curve_shuffled": _curve_mean(np.concatenate(curves))}
 
 
 def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[str, Any]:

@@ -542,7 +542,7 @@ def _gain_results(root: Path) -> list[dict[str, Any]]:
     for path in sorted((root / "analyses").glob("**/gains.json")):
         try:
             doc = read_results(path)
-            if isinstance(doc, dict) and isinstance(doc.get("curve"), dict):
+            if isinstance(doc, dict) and isinstance(doc.get("curve"), dict) and doc.get("curve_shuffled"):
                 out.append(doc)
         except SubmissionError as exc:
             warnings.warn(f"{path} skipped: {exc}", LeaderboardWarning, stacklevel=2)

@@ -84,22 +84,24 @@ def dt_plot(dt_by_schedule: dict[str, list[float]]) -> str:
 
 def gains_plot(results: list[dict[str, Any]]) -> str:
     """The committed write-gain analyses: mean D_t aligned on events, one line per result,
-    each normalised by its own far non-event baseline (so 1 is the baseline)."""
+    each divided by the mean D around its shuffled labels (so 1 is a typical busy query;
+    ``tfp_bench.gains``)."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 3.0))
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
     for i, res in enumerate(results):
-        base = res.get("baseline_mean")
+        shuffled = [v for v in res.get("curve_shuffled") or [] if v is not None]
+        base = sum(shuffled) / len(shuffled) if shuffled else None
         if not base:
             continue
         offs = res["curve"]["offsets"]
         ys = [math.nan if v is None else v / base for v in res["curve"]["mean"]]
-        ratio = res.get("ratio")
         ax.plot(offs, ys, marker="o", ms=2.5, lw=1.2, color=f"C{i % 10}",
-                label=f"{res.get('label', '?')} ({ratio:.1f}x, {res['events']} events)")
+                label=f"{res.get('label', '?')}: {res['event_vs_shuffled']:.2f}x (p {res['shuffled_p']:.2f}), "
+                      f"{res['events']} events")
     ax.axhline(1.0, color="0.3", ls="--", lw=0.8)
     ax.axvline(0, color="0.5", lw=0.8)
     ax.set_xlabel("queries from the event label")
-    ax.set_ylabel("D_t / far non-event baseline")
+    ax.set_ylabel("D_t / mean D at shuffled labels")
     ax.set_title("write-gain change aligned on events")
     ax.legend(fontsize=6.5)
     fig.tight_layout()
