@@ -96,7 +96,7 @@ def gains_plot(results: list[dict[str, Any]]) -> str:
         offs = res["curve"]["offsets"]
         ys = [math.nan if v is None else v / base for v in res["curve"]["mean"]]
         ax.plot(offs, ys, marker="o", ms=2.5, lw=1.2, color=f"C{i % 10}",
-                label=f"{res.get('label', '?')}: {res['event_vs_shuffled']:.2f}x (p {res['shuffled_p']:.2f}), "
+                label=f"{str(res.get('label', '?')).replace('$', chr(92) + '$')}: {res['event_vs_shuffled']:.2f}x (p {res['shuffled_p']:.2f}), "
                       f"{res['events']} events")
     ax.axhline(1.0, color="0.3", ls="--", lw=0.8)
     ax.axvline(0, color="0.5", lw=0.8)
