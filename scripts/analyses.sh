@@ -5,6 +5,7 @@
 # missing, evaluated on the 100 test seeds with --record-memory, then
 #   tfp-bench analyze gains        -> leaderboards/analyses/<env>/<agent>/gains.{json,png}
 #   tfp-bench analyze intervention -> leaderboards/analyses/<env>/tfp/intervention.{json,png}
+#     (CountingPickPlace-v1 and ObjectSwap-v1)
 #   bash scripts/analyses.sh
 # An evaluation whose run folder holds all its episodes and traces is read back, not re-run.
 set -euo pipefail
@@ -24,6 +25,8 @@ for env in TFP/ShellGameTouch-v0 TFP/CountingPickPlace-v1 TFP/ObjectSwap-v1; do
       --out "$run"
     $T analyze gains "$run" --out "leaderboards/analyses/$slug/$agent"
   done
-  $T analyze intervention "runs/analysis/tfp__${slug}" --out "leaderboards/analyses/$slug/tfp"
+  # ShellGameTouch's episodes (4-18 queries) are shorter than the intervention's 25 timesteps
+  [ "$env" = TFP/ShellGameTouch-v0 ] ||
+    $T analyze intervention "runs/analysis/tfp__${slug}" --out "leaderboards/analyses/$slug/tfp"
 done
 $T leaderboard
