@@ -234,19 +234,9 @@ def spec_from_target(target: str) -> MemorySpec:
     as it is, or an ``nn.Module`` class built as ``Class(d_x, d_h)`` whose ``step(x, h, dt)``
     gives the new belief (class attributes ``uses_dt`` (default True) and ``stateful``
     (default True) fill the row). ValueError says what could not be loaded."""
-    import importlib
+    from tfp_bench.agent import load_target
 
-    module, _, attr = target.partition(":")
-    if not module or not attr:
-        raise ValueError(f"a memory target must look like 'package.module:Class', got {target!r}")
-    try:
-        obj = importlib.import_module(module)
-    except ImportError as exc:
-        raise ValueError(f"cannot import memory module {module!r} (from {target!r}): {exc}") from exc
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"module {module!r} has no attribute {attr!r} (from {target!r})")
-        obj = getattr(obj, part)
+    obj = load_target(target, "memory")
     if isinstance(obj, MemorySpec):
         return obj
     if not is_memory_target(obj):

@@ -17,6 +17,15 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def gain_figure(result: dict[str, Any], path: str | Path, title: str = "") -> Path:
     """Mean D_t aligned on events (offset 0 = the event's label query), the far
     non-event baseline as a dashed line, the +-W peak window shaded."""
@@ -40,12 +49,7 @@ def gain_figure(result: dict[str, Any], path: str | Path, title: str = "") -> Pa
         [f"{shuffled:.2f}x shuffled labels (p = {result['shuffled_p']:.2f})"] if shuffled is not None else [])
     ax.set_title(title + ("\n" + ", ".join(sub) if sub else ""), fontsize=8)
     ax.legend(fontsize=6.5, loc="lower left")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def intervention_figure(result: dict[str, Any], path: str | Path, title: str = "") -> Path:
@@ -62,9 +66,4 @@ def intervention_figure(result: dict[str, Any], path: str | Path, title: str = "
     ax.set_ylabel("belief of query")
     ax.set_title(title + f"  (observation of query {result['fixed']})", fontsize=9)
     fig.colorbar(im, ax=ax, label="per-step L2 distance of chunks")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
