@@ -67,7 +67,7 @@ def test_unknown_names_list_the_valid_ones():
     with pytest.raises(ValueError, match=r"unknown env id 'TFP/Nope-v0'; valid ids"):
         Session.build("TFP/Nope-v0", "state", "random", ExecutorConfig())
     with pytest.raises(ValueError, match=r"unknown agent .nope.; valid agents: fixed-decay, gru, intercept-memoryless, "
-                                         r"intercept-ref, intercept-ref-nodt, oracle, random, reactive, s4d, s4d-dt, "
+                                         r"intercept-ref, intercept-ref-nodt, oracle, random, reactive, remote, s4d, s4d-dt, "
                                          r"tfp, tfp-no-dt"):
         Session.build("TFP/ObjectSwap-v0", "state", "nope", ExecutorConfig())
     with pytest.raises(ValueError, match=r"unknown track/obs_mode 'depth'"):
