@@ -13,6 +13,8 @@ An agent is driven once per query by the executor's loop::
 see ``tfp_bench.executor``). Agents written outside this repository plug in through a
 Python entry point in the group ``tfp_bench.agents`` (``name = "pkg.module:Class"``) or
 directly as ``--agent pkg.module:Class``; the class is called with an ``AgentContext``.
+A memory module from another package (entry-point group ``tfp_bench.memories``, or its
+``pkg.module:Class`` given as ``--memory``) makes a learned agent of the shared policy.
 The interface is per episode (batch 1), so that evaluation workers stay independent and
 resumable; the harness wraps an agent as a TensorDict module (``harness.AgentPolicy``).
 """
@@ -113,7 +115,7 @@ class AgentError(ValueError):
 
 
 # ------------------------------------------------------------------ registry
-#: the scripted reference agents; the learned ones are one per row of
+#: the scripted reference agents and the policy-server client; the learned ones are one per row of
 #: ``tfp_bench.agents.memory.MEMORIES`` (``learned_agent_names``)
 SCRIPTED_AGENTS: dict[str, str] = {
     "oracle": "tfp_bench.agents.scripted:OracleAgent",
@@ -121,15 +123,33 @@ SCRIPTED_AGENTS: dict[str, str] = {
     "intercept-ref": "tfp_bench.agents.intercept:InterceptReference",
     "intercept-ref-nodt": "tfp_bench.agents.intercept:InterceptReferenceNoDt",
     "intercept-memoryless": "tfp_bench.agents.intercept:InterceptMemoryless",
+    # not scripted: the client of a policy server (``tfp-bench serve``), with option remote = ws://host:port
+    "remote": "tfp_bench.agents.remote:RemoteAgent",
 }
 LEARNED_AGENT = "tfp_bench.agents.learned:LearnedAgent"
 
 
 def learned_agent_names() -> tuple[str, ...]:
-    """The built-in learned agents: one per memory of ``MEMORIES`` (imports torch)."""
-    from tfp_bench.agents.memory import MEMORIES
+    """The learned agents by name: one per memory of ``MEMORIES``, then one per memory of
+    another package's entry point (group ``tfp_bench.memories``; imports torch)."""
+    from tfp_bench.agents.memory import memory_names
 
-    return tuple(MEMORIES)
+    return memory_names()
+
+
+def is_learned(name: str) -> bool:
+    """Whether ``name`` is a learned agent: a memory's name, or a ``package.module:Class``
+    target naming a memory (then the shared policy is trained with that memory)."""
+    if name in learned_agent_names():
+        return True
+    if ":" not in name:
+        return False
+    from tfp_bench.agents.memory import is_memory_target
+
+    try:
+        return is_memory_target(_load(name))
+    except ValueError:
+        return False
 
 
 def available_agents() -> dict[str, str]:
@@ -141,14 +161,16 @@ def available_agents() -> dict[str, str]:
     return out
 
 
-def _load(target: str) -> Callable[[AgentContext], Agent]:
+def load_target(target: str, what: str = "agent") -> Any:
+    """What a ``package.module:Attr`` target names (``what``: the word its errors use);
+    ValueError when it cannot be imported or found."""
     module, _, attr = target.partition(":")
     if not module or not attr:
-        raise ValueError(f"agent target must look like 'package.module:Class', got {target!r}")
+        raise ValueError(f"{what} target must look like 'package.module:Class', got {target!r}")
     try:
         obj = importlib.import_module(module)
     except ImportError as exc:
-        raise ValueError(f"cannot import agent module {module!r} (from {target!r}): {exc}") from exc
+        raise ValueError(f"cannot import {what} module {module!r} (from {target!r}): {exc}") from exc
     for part in attr.split("."):
         if not hasattr(obj, part):
             raise ValueError(f"module {module!r} has no attribute {attr!r} (from {target!r})")
@@ -156,9 +178,14 @@ def _load(target: str) -> Callable[[AgentContext], Agent]:
     return obj
 
 
+def _load(target: str) -> Callable[[AgentContext], Agent]:
+    return load_target(target, "agent")
+
+
 def resolve_agent(name: str) -> Callable[[AgentContext], Agent]:
-    """The agent class for a registered name or a ``module:Class`` target."""
-    if name in learned_agent_names():
+    """The agent class for a registered name or a ``module:Class`` target (an Agent class,
+    or a memory class, which makes the learned agent of that memory)."""
+    if is_learned(name):
         from tfp_bench.agents.learned import learned_agent_class
 
         return learned_agent_class(name)
