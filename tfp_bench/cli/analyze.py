@@ -58,7 +58,8 @@ def gains_(runs: list[str] = typer.Argument(..., help="run folders evaluated wit
     write_json_atomic(dest / "gains.json", result)
     fig = gain_figure(result, dest / "gains.png", title=result["label"])
     ci = result["ratio_ci95"]
-    ratio = "undefined (the gate does not vary)" if result["ratio"] is None else (
+    why = "the gate does not vary" if result["gate_constant"] else "no far baseline, or D is 0 there"
+    ratio = f"undefined ({why})" if result["ratio"] is None else (
         f"{result['ratio']:.2f}x" + (f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""))
     matched = result["matched_ratio"]
     console.print(f"{result['label']}: {result['events']} events in {result['rollouts']} rollouts; ratio {ratio}; "
