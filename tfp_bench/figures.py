@@ -64,6 +64,6 @@ def intervention_figure(result: dict[str, Any], path: str | Path, title: str = "
     ax.set_yticks(ticks, [str(start + t) for t in ticks])
     ax.set_xlabel("belief of query")
     ax.set_ylabel("belief of query")
-    ax.set_title(title + f"  (observation of query {result['fixed']})", fontsize=9)
+    ax.set_title(title + f"\n(the observation of query {result['fixed']})", fontsize=8)
     fig.colorbar(im, ax=ax, label="per-step L2 distance of chunks")
     return _save(plt, fig, path)
