@@ -1,6 +1,6 @@
 """Executor overhead and evaluation parallelism, each measured in one run.
 
-    .venv/bin/python benchmarks/harness_throughput.py [--episodes 6]
+    .venv/bin/python benchmarks/harness_throughput.py [--episodes 6] [--eval-episodes 100]
 
 1. Episodes/s stepping the env directly vs through the ``full``-schedule ChunkExecutor
    vs through the whole TorchRL harness (GymWrapper + InitTracker + policy module),
@@ -58,6 +58,8 @@ class Replay(Agent):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=6)
+    p.add_argument("--eval-episodes", type=int, default=0,
+                   help="episodes of the 1- vs 2-worker evaluation (default 2 x --episodes; the target is set on 100)")
     args = p.parse_args()
     seeds = list(range(args.episodes))
     acts = {s: record_actions(s) for s in seeds}
@@ -91,14 +93,14 @@ def main() -> None:
     print(f"overhead    executor {100 * (direct / wrapper - 1):+.1f}%   torchrl-harness {100 * (direct / torchrl - 1):+.1f}%"
           "   (target <= 5%)")
 
-    n = max(4, 2 * args.episodes)
+    n = args.eval_episodes or max(4, 2 * args.episodes)
     rates = {}
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
             evaluate(EvalConfig(env_id=ENV, agent="oracle", episodes=n, workers=workers), d)
             rates[workers] = n / (time.perf_counter() - t0)
-    print(f"evaluation  1 worker {rates[1]:.2f} ep/s   2 workers {rates[2]:.2f} ep/s   "
+    print(f"evaluation of {n} episodes  1 worker {rates[1]:.2f} ep/s   2 workers {rates[2]:.2f} ep/s   "
           f"speed-up {rates[2] / rates[1]:.2f}x (target >= 1.6x; includes worker start-up)")
 
 
