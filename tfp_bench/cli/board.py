@@ -117,3 +117,42 @@ def _record_verified(path: Path, root: Path, report) -> None:
                                 "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()})
     md_path, html_path = render(root)
     console.print(f"marked verified in {root / 'verified.json'}; rendered {md_path} and {html_path}")
+
+
+@app.command("sweep")
+def sweep_(spec: str = typer.Argument(..., help="a sweep spec (.toml or .json; see sweeps/ and tfp_bench/sweep.py)"),
+           backend: str = typer.Option("local", help="local (processes on this machine) | ray"),
+           jobs: int = typer.Option(2, min=1, help="jobs side by side (local processes, or Ray CPUs when it starts "
+                                    "Ray itself)"),
+           address: str = typer.Option("", help="with --backend ray: an existing cluster's address (default: "
+                                       "start Ray here with --jobs CPUs)"),
+           baseline: str = typer.Option("reactive", help="agent the merged table compares against"),
+           dry_run: bool = typer.Option(False, "--dry-run", help="print the jobs' commands and what is done; run "
+                                        "nothing"),
+           allow_dirty: bool = typer.Option(False, help="submit results evaluated from a modified tree (flagged)")
+           ) -> None:
+    """Run a sweep (agents x envs x training seeds x schedules x perturbations): each job
+    collect -> train -> eval -> submit, resumable; then one merged comparison table."""
+    from tfp_bench.sweep import collect_needed, load_spec, merged_tables, plan, run_sweep
+
+    try:
+        s = load_spec(spec)
+        if dry_run:
+            collect, work = plan(s, allow_dirty, str(common.OUT.base))
+            for job in collect + work:
+                state = ("to run" if collect_needed(job, s, str(common.OUT.base)) else "cached") if not job.results else (
+                    "done" if job.done() else "to run")
+                console.print(f"{escape(job.name)} ({state})")
+                for cmd in job.commands:
+                    console.print("  tfp-bench " + escape(" ".join(cmd)), soft_wrap=True)
+            return
+        results, failed = run_sweep(s, backend, jobs, address or None, str(common.OUT.base), allow_dirty,
+                                    report=lambda m: console.print(escape(m)))
+        if results:
+            print(merged_tables(results, baseline))
+    except ValueError as exc:
+        _fail(str(exc))
+    if failed:
+        console.print(f"[red]{len(failed)} job(s) failed:[/red] {escape(', '.join(failed))}; their logs are in "
+                      f"{common.OUT.runs / 'sweep-logs'}; run the same sweep again to retry them")
+        raise typer.Exit(1)

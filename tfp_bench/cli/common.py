@@ -78,11 +78,14 @@ def _is_learned(agent: str) -> bool:
 
 
 def _run_dir(agent: str, env_id: str, track: str, schedule: str, budget: str = DEFAULT_BUDGET,
-             train_seed: int = TRAIN.seed, noise_scale: float | None = None, perturbation: str | None = None) -> Path:
+             train_seed: int = TRAIN.seed, noise_scale: float | None = None, perturbation: str | None = None,
+             outputs: Outputs | None = None) -> Path:
+    """The run folder ``run``/``eval`` use by default, under ``outputs`` (default: this
+    invocation's ``--outputs``)."""
     training = None
     if _is_learned(agent):
         training = f"{budget}__seed{train_seed}" + ("" if noise_scale is None else f"__noise{noise_scale:g}")
-    path = OUT.run_dir(agent, env_id, track, schedule, training)
+    path = (outputs or OUT).run_dir(agent, env_id, track, schedule, training)
     return path if perturbation is None else path.with_name(f"{path.name}__{perturbation.replace(':', '-')}")
 
 
