@@ -18,6 +18,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from tfp_bench.failures import failure_counts
 from tfp_bench.stats import Interval, difference_interval, mcnemar_exact, wilson_interval
 from tfp_bench.validation import is_int
 
@@ -89,7 +90,7 @@ def comparison_table(docs: list[dict[str, Any]], baseline: str = "reactive") -> 
             paired = _paired(d, base)
         else:
             vs = paired = "-"
-        tags = Counter(e["failure_tag"] for e in d["episodes"] if not e["success"] and e.get("failure_tag"))
+        tags = Counter({k: v for k, v in failure_counts(d).items() if k})  # untagged failures are not a tag
         tag_text = ", ".join(f"{k} {v}" for k, v in tags.most_common()) or "-"
         k = max(len(d["episodes"]), 1)
         dt = sum(e["dt_mean"] for e in d["episodes"]) / k

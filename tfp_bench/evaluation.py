@@ -97,7 +97,7 @@ class EvalConfig:
 
     def filmed(self, seed: int) -> bool:
         """Whether ``seed``'s episode is filmed (one of the first ``video`` test seeds)."""
-        return self.video > 0 and int(seed) in set(test_seeds(min(self.video, self.episodes)))
+        return self.video > 0 and int(seed) in test_seeds(min(self.video, self.episodes))  # a few seeds: a list
 
     def outputs_missing(self, out: Path, seed: int) -> bool:
         """Whether a finished episode lacks an output this run asks for (its trace or video)."""

@@ -93,20 +93,25 @@ def align_rollout(d: np.ndarray, events: np.ndarray, cfg: GainConfig) -> Rollout
     t = len(d)
     idx = np.arange(t)
     far = (idx >= 1) & np.all(np.abs(idx[:, None] - events[None, :]) > cfg.exclude, axis=1) if len(events) else idx >= 1
-    peaks, lags, curves = [], [], []
+    peaks, lags = [], []
     for e in events:
         lo, hi = max(1, e - cfg.window), min(t - 1, e + cfg.window)
         seg = d[lo:hi + 1]
         j = int(np.nanargmax(seg))
         peaks.append(seg[j])
         lags.append(lo + j - e)
-        offs = np.arange(e - cfg.curve, e + cfg.curve + 1)
-        curves.append(np.where((offs >= 1) & (offs < t), d[np.clip(offs, 0, t - 1)], np.nan))
     w = 2 * cfg.window + 1
     windows = [d[c - cfg.window:c + cfg.window + 1].max() for c in range(1 + cfg.window, t - cfg.window)
                if far[c - cfg.window:c + cfg.window + 1].all()] if t >= w + 1 else []
     return RolloutAlignment(np.asarray(peaks, float), np.asarray(lags, float), d[far],
-                            np.asarray(windows, float), np.asarray(curves, float).reshape(-1, 2 * cfg.curve + 1))
+                            np.asarray(windows, float), event_curves(d, events, cfg.curve))
+
+
+def event_curves(d: np.ndarray, events: np.ndarray, half: int) -> np.ndarray:
+    """D around each event (E, 2 half + 1), offsets -half..half, nan off the rollout."""
+    t = len(d)
+    offs = np.asarray(events, dtype=np.int64)[:, None] + np.arange(-half, half + 1)[None]
+    return np.where((offs >= 1) & (offs < t), d[np.clip(offs, 0, t - 1)], np.nan).reshape(-1, 2 * half + 1)
 
 
 def _ratio(parts: list[RolloutAlignment], key: str) -> float | None:
@@ -143,7 +148,7 @@ def shuffled_control(rollouts: list[tuple[np.ndarray, np.ndarray]], cfg: GainCon
     for _ in range(cfg.shuffles):
         fake = [(d, rng.integers(lo, hi + 1, n)) for d, lo, hi, n in spans]
         means.append(_peak_mean(fake, cfg.window))
-        curves += [align_rollout(d, ev, cfg).curves for d, ev in fake]
+        curves += [event_curves(d, ev, cfg.curve) for d, ev in fake]  # only the curves: no full alignment
     means = np.asarray(means)
     return {"shuffled_peak_mean": float(means.mean()), "event_vs_shuffled": float(real / means.mean()),
             "shuffled_p": float((np.sum(means >= real) + 1) / (len(means) + 1)), "shuffles": cfg.shuffles,
@@ -164,8 +169,8 @@ def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[s
             raise ValueError(f"the trace of seed {tr.seed} ({tr.meta.get('agent', '?')}) has no {cfg.gate!r} entry: "
                              "the agent's memory has no gate (the reactive agent has no memory), or the run was "
                              "evaluated without --record-memory")
-        events = event_instants(tr.event_queries(), tr.queries)
         labels = tr.event_queries()
+        events = event_instants(labels, tr.queries)
         kinds.update(name.split(":")[0] for name, q in zip(tr.names, labels) if 1 <= q <= tr.queries - 1)
         d = gain_changes(g)
         parts.append(align_rollout(d, events, cfg))
@@ -178,7 +183,7 @@ def analyze_gains(traces: list[Trace], cfg: GainConfig = GainConfig()) -> dict[s
     curves = np.concatenate([p.curves for p in parts])
     ratio = _ratio(parts, "baseline")
     matched = _ratio(parts, "baseline_windows")
-    changes = np.concatenate([gain_changes(tr.get(cfg.gate))[1:] for tr in traces])
+    changes = np.concatenate([d[1:] for d, _ in rollouts])  # the D of every rollout, computed once above
     constant = bool(len(changes) == 0 or changes.max() <= 1e-12)
     return {
         "config": asdict(cfg),
