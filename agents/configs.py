@@ -33,6 +33,9 @@ class PolicyConfig:
             positions (the first ``arm_dims`` entries of the state), added back when
             sampling; the gripper command stays absolute.
         arm_dims: number of arm joints at the front of both the action and the state.
+        image_encoder: each camera's CNN, ``keypoints`` (spatial softmax) or ``pool``
+            (``model.image_cnn``); camera tracks only: training leaves it out of a state
+            checkpoint's config, whose hash stays what it was before the field existed.
     """
 
     memory: str = "tfp"
@@ -49,6 +52,7 @@ class PolicyConfig:
     max_tokens: int = 12
     relative_actions: bool = True
     arm_dims: int = 6
+    image_encoder: str = "keypoints"
 
     def __post_init__(self) -> None:
         try:
@@ -64,6 +68,8 @@ class PolicyConfig:
             raise ValueError(f"PolicyConfig.d_h must be 0 for the memoryless {self.memory!r} agent, got {self.d_h}")
         if stateful and self.d_h < 2:
             raise ValueError(f"PolicyConfig.d_h must be >= 2 for memory {self.memory!r}, got {self.d_h}")
+        if self.image_encoder not in ("pool", "keypoints"):
+            raise ValueError(f"PolicyConfig.image_encoder: unknown {self.image_encoder!r}; valid: pool, keypoints")
         if self.nominal_dt <= 0:
             raise ValueError(f"PolicyConfig.nominal_dt must be > 0, got {self.nominal_dt}")
 

@@ -24,13 +24,14 @@ class ObsEncoder(nn.Module):
     State: the flattened, normalised state observation (B, Do). Language: a learned
     embedding of the instruction's tokens, mean-pooled over non-padding tokens (a
     pretrained text encoder can replace ``embed`` behind the same interface).
-    Optional RGB: a small CNN per camera, features concatenated.
+    Optional RGB: a small CNN per camera, features concatenated; ``cfg.image_encoder``
+    picks it (:func:`image_cnn`).
     """
 
     def __init__(self, cfg: PolicyConfig, obs_dim: int, vocab_size: int, n_cameras: int = 0) -> None:
         super().__init__()
         self.embed = nn.Embedding(vocab_size, cfg.instr_dim, padding_idx=0)
-        self.cnns = nn.ModuleList([_small_cnn(64) for _ in range(n_cameras)])
+        self.cnns = nn.ModuleList([image_cnn(cfg.image_encoder, 64) for _ in range(n_cameras)])
         self.mlp = nn.Sequential(
             nn.Linear(obs_dim + cfg.instr_dim + 64 * n_cameras, cfg.enc_hidden), nn.SiLU(),
             nn.Linear(cfg.enc_hidden, cfg.enc_hidden), nn.SiLU(),
@@ -45,13 +46,48 @@ class ObsEncoder(nn.Module):
         return self.mlp(torch.cat(feats, -1))
 
 
-def _small_cnn(out: int) -> nn.Module:
-    """(B, 3, H, W) uint8-scaled images, any size (pooled to 4 x 4) -> (B, out)."""
-    return nn.Sequential(
-        nn.Conv2d(3, 16, 5, stride=2, padding=2), nn.SiLU(),
-        nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.SiLU(),
-        nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.SiLU(),
-        nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(32 * 16, out))
+def image_cnn(kind: str, out: int) -> nn.Module:
+    """A camera's encoder, (B, 3, H, W) images scaled to [0, 1], any size -> (B, out).
+
+    ``pool``: three stride-2 convolutions, average-pooled to 4 x 4 (the first rgb agents').
+    ``keypoints``: two stride-2 convolutions and a 1 x 1 one at 1/4 resolution, then a
+    spatial softmax (robomimic's and Diffusion Policy's image head): each of 32 channels
+    becomes the expected (x, y) of its activation, in [-1, 1], so where things are
+    survives pooling; a linear layer maps the 64 coordinates to ``out``. About the cost
+    of ``pool``.
+    """
+    if kind == "pool":
+        return nn.Sequential(
+            nn.Conv2d(3, 16, 5, stride=2, padding=2), nn.SiLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.SiLU(),
+            nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.SiLU(),
+            nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(32 * 16, out))
+    if kind == "keypoints":
+        return nn.Sequential(
+            nn.Conv2d(3, 16, 5, stride=2, padding=2), nn.SiLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.SiLU(),
+            nn.Conv2d(32, 32, 1),
+            SpatialSoftmax(), nn.Linear(2 * 32, out))
+    raise ValueError(f"unknown image encoder {kind!r}; valid: {', '.join(IMAGE_ENCODERS)}")
+
+
+IMAGE_ENCODERS: tuple[str, ...] = ("pool", "keypoints")
+
+
+class SpatialSoftmax(nn.Module):
+    """(B, C, H, W) feature maps -> (B, 2C): per channel the softmax-weighted mean pixel
+    position (x then y, in [-1, 1]), with a learned temperature."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.log_temp = nn.Parameter(torch.zeros(()))
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = f.shape
+        att = torch.softmax(f.flatten(2) / self.log_temp.exp(), -1).view(b, c, h, w)
+        xs = torch.linspace(-1.0, 1.0, w, device=f.device)
+        ys = torch.linspace(-1.0, 1.0, h, device=f.device)
+        return torch.cat([(att.sum(2) * xs).sum(-1), (att.sum(3) * ys).sum(-1)], -1)
 
 
 def timestep_embedding(tau: torch.Tensor, dim: int) -> torch.Tensor:
@@ -184,7 +220,8 @@ class MemoryPolicy(nn.Module):
     def from_checkpoint(cls, ck: dict[str, Any]) -> MemoryPolicy:
         """The policy of a loaded checkpoint (``tfp_bench.checkpoint.load_checkpoint``), in
         eval mode."""
-        policy = cls(PolicyConfig(**ck["policy_config"]), ck["obs_dim"], len(ck["vocab"]), len(ck["camera_keys"]))
+        policy = cls(PolicyConfig(**{"image_encoder": "pool", **ck["policy_config"]}), ck["obs_dim"],
+                     len(ck["vocab"]), len(ck["camera_keys"]))  # checkpoints before the field had ``pool``
         policy.load_state_dict(ck["state_dict"])
         return policy.eval()
 

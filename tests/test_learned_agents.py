@@ -10,6 +10,7 @@ import torch
 
 from tfp_bench.agents.configs import AGENT_NAMES, PolicyConfig, config_for
 from tfp_bench.agents.memory import memory_spec
+from tfp_bench.agents.model import MemoryPolicy
 from tfp_bench.checkpoint import load_checkpoint
 from tfp_bench.dataset import collect
 from tfp_bench.executor import ExecutorConfig
@@ -57,6 +58,10 @@ def test_training_is_deterministic(mode, demos, tmp_path):
     for k in a["state_dict"]:
         assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k
     assert a["dataset_sha256"] and a["train_config"]["mode"] == mode
+    # the camera-only fields stay out of a state checkpoint, so state hashes keep their values
+    assert set(a["train_config"]) == {"steps", "batch_episodes", "unroll", "lr", "weight_decay", "grad_clip", "mode",
+                                      "seed", "log_every"}
+    assert "image_encoder" not in a["policy_config"]
 
 
 def test_checkpoint_errors(demos, tmp_path, monkeypatch):
@@ -239,3 +244,15 @@ def test_the_rgb_track_runs_end_to_end_at_the_track_image_size(tmp_path):
     assert td.get("front_rgb").shape[1:] == (64, 64, 3) and td.get("wrist_rgb").dtype == torch.uint8
     assert rec["steps"] == 450 and td.get("memory").shape[-1] == 32
     s.close()
+    assert loaded["policy_config"]["image_encoder"] == "keypoints" and loaded["train_config"]["image_shift"] == 4
+    again = load_checkpoint(train(tmp_path / "demos", "tfp", tmp_path / "again.pt",
+                                  TrainConfig(steps=2, batch_episodes=1, unroll=2, log_every=1), policy_overrides=TINY))
+    assert all(torch.equal(v, again["state_dict"][k]) for k, v in loaded["state_dict"].items())  # shifts are seeded
+    # a checkpoint from before the field existed (no image_encoder) is the average-pooled CNN
+    old = train(tmp_path / "demos", "tfp", tmp_path / "old.pt", TrainConfig(steps=1, batch_episodes=1, unroll=2,
+                                                                             log_every=1, image_shift=0),
+                policy_overrides={**TINY, "image_encoder": "pool"})
+    ck = torch.load(old, weights_only=False)
+    del ck["policy_config"]["image_encoder"]
+    policy = MemoryPolicy.from_checkpoint(ck)
+    assert isinstance(policy.encoder.cnns[0][-1], torch.nn.Linear) and policy.encoder.cnns[0][-1].in_features == 512

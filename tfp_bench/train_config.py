@@ -22,6 +22,10 @@ class TrainConfig:
         mode: one of ``MODES``.
         seed: seeds parameters, episode sampling and flow noise.
         log_every: steps between log entries.
+        image_shift: random-shift augmentation of camera images, camera tracks only: each
+            training image is padded by this many pixels (edge values) and cropped back at
+            a random offset (DrQ's augmentation); 0 turns it off. Left out of a state
+            checkpoint's ``train_config``, so state hashes stay what they were.
     """
 
     steps: int = 3000
@@ -33,10 +37,13 @@ class TrainConfig:
     mode: str = "eatb"
     seed: int = 0
     log_every: int = 100
+    image_shift: int = 4
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"TrainConfig.mode: unknown {self.mode!r}; valid: {', '.join(MODES)}")
+        if self.image_shift < 0:
+            raise ValueError(f"TrainConfig.image_shift must be >= 0, got {self.image_shift}")
         for name in ("steps", "batch_episodes", "unroll", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")

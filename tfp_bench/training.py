@@ -30,6 +30,7 @@ import torch
 from tfp_bench.agents.configs import PolicyConfig, config_for
 from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, flatten_state, tokenize
 from tfp_bench.agents.model import MemoryPolicy
+from tfp_bench.augment import random_shift
 from tfp_bench.checkpoint import save_checkpoint
 from tfp_bench.dataset import load_dataset
 from tfp_bench.envs import task_spec
@@ -122,13 +123,20 @@ class EATBSampler:
 
 
 def _unroll(policy: MemoryPolicy, demos: Demos, idx: torch.Tensor, valid: torch.Tensor,
-            h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            h0: torch.Tensor, shift: int = 0,
+            gen: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Encode dataset rows idx (B, T) on the policy's device and run the memory over them
-    (``MemoryPolicy.unroll``); returns x (B, T, Dx), h per step (B, T, Dh), final h."""
+    (``MemoryPolicy.unroll``); returns x (B, T, Dx), h per step (B, T, Dh), final h.
+    Camera images are randomly shifted by up to ``shift`` pixels (``augment.random_shift``,
+    offsets drawn on ``gen``)."""
     dev = policy.obs_mean.device
     b, t = idx.shape
     flat = idx.reshape(-1)
-    imgs = [img.to(dev) for img in demos.images_at(flat)] if demos.images else None
+    imgs = None
+    if demos.images:
+        imgs = [img.to(dev) for img in demos.images_at(flat)]
+        if shift and gen is not None:
+            imgs = [random_shift(img, shift, gen) for img in imgs]
     x = policy.encode(demos.obs[flat].to(dev), demos.tokens[flat].to(dev), imgs).view(b, t, -1)
     hs, h = policy.unroll(x, h0.to(dev), demos.dt[idx].to(dev), demos.is_init[idx].to(dev), valid.to(dev))
     return x, hs, h
@@ -143,6 +151,7 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
     demos = Demos(dataset, (policy_overrides or {}).get("max_tokens", config_for(agent).max_tokens))
     pcfg: PolicyConfig = config_for(agent, **{**env_policy_defaults(demos.meta["env_id"], demos.chunk.shape[-1]),
                                              **(policy_overrides or {})})
+    shift = cfg.image_shift if demos.camera_keys else 0
     if demos.chunk.shape[1:] != (pcfg.horizon, pcfg.action_dim):
         raise ValueError(f"dataset chunks have shape {tuple(demos.chunk.shape[1:])}, the policy expects "
                          f"(H, Da) = ({pcfg.horizon}, {pcfg.action_dim})")
@@ -162,18 +171,18 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
     for step in range(1, cfg.steps + 1):
         if cfg.mode == "eatb":
             idx, valid = sampler.batch()
-            x, hs, h_final = _unroll(policy, demos, idx, valid, sampler.h)
+            x, hs, h_final = _unroll(policy, demos, idx, valid, sampler.h, shift, gen)
         elif cfg.mode == "shuffled":
             idx = torch.randint(demos.obs.shape[0], (cfg.batch_episodes * cfg.unroll, 1), generator=gen)
             valid = torch.ones_like(idx, dtype=torch.bool)
-            x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(idx.shape[0], pcfg.d_h))
+            x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(idx.shape[0], pcfg.d_h), shift, gen)
         else:
             eps = torch.randint(demos.n_episodes, (full_b,), generator=gen)
             t = int(demos.lengths[eps].max())
             offs = torch.arange(t)[None]
             valid = offs < demos.lengths[eps][:, None]
             idx = torch.where(valid, demos.starts[eps][:, None] + offs, demos.starts[eps][:, None])
-            x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(full_b, pcfg.d_h))
+            x, hs, h_final = _unroll(policy, demos, idx, valid, torch.zeros(full_b, pcfg.d_h), shift, gen)
         flat = idx.reshape(-1)
         loss = policy.flow_loss(x.reshape(flat.shape[0], -1), hs.reshape(flat.shape[0], -1), demos.chunk[flat].to(dev),
                                 gen, weight=valid.reshape(-1).float().to(dev),
@@ -194,9 +203,13 @@ def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = T
             log.append(entry)
             if on_log is not None:
                 on_log(entry)
+    policy_config, train_config = pcfg.to_dict(), asdict(cfg)
+    if not demos.camera_keys:  # fields that only camera tracks use stay out of state configs (and hashes)
+        policy_config.pop("image_encoder")
+        train_config.pop("image_shift")
     return save_checkpoint(out, {
-        "agent": agent, "policy_config": pcfg.to_dict(), "env_id": demos.meta["env_id"],
+        "agent": agent, "policy_config": policy_config, "env_id": demos.meta["env_id"],
         "track": demos.meta["track"], "state_keys": demos.state_keys, "camera_keys": demos.camera_keys,
         "obs_dim": int(demos.obs.shape[1]), "vocab": demos.vocab,
         "state_dict": {k: v.cpu() for k, v in policy.state_dict().items()}, "device": str(dev),
-        "dataset_sha256": demos.meta["sha256"], "train_config": asdict(cfg), "log": log})
+        "dataset_sha256": demos.meta["sha256"], "train_config": train_config, "log": log})
