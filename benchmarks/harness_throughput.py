@@ -3,8 +3,12 @@
     .venv/bin/python benchmarks/harness_throughput.py [--episodes 6] [--eval-episodes 100]
 
 1. Episodes/s stepping the env directly vs through the ``full``-schedule ChunkExecutor
-   vs through the whole TorchRL harness (GymWrapper + InitTracker + policy module),
-   all replaying the same recorded expert actions (target: overhead <= 5%).
+   vs through the harness evaluation runs (``Session.run_episode``: executor, agent
+   module, the episode's TensorDict) vs through TorchRL's own ``rollout`` of the same
+   env and module (GymWrapper + InitTracker), all replaying the same recorded expert
+   actions (target: harness overhead <= 5%). Each is timed ``--repeats`` times,
+   interleaved, and the best of each kept, so a burst on the shared cores does not
+   land on one of them.
 2. Evaluation episodes/s of the oracle with 2 workers vs 1 on the state track
    (target >= 1.6x on 2 cores). The cores are shared and noisy: read the ratios.
 """
@@ -24,7 +28,7 @@ from tfp_bench.agent import Agent
 from tfp_bench.envs import expert_rng, make_expert
 from tfp_bench.evaluation import EvalConfig, evaluate
 from tfp_bench.executor import ChunkExecutor, ExecutorConfig
-from tfp_bench.harness import AgentPolicy, make_env
+from tfp_bench.harness import AgentPolicy, Session, make_env
 
 ENV = "TFP/ObjectSwap-v0"
 H = 10
@@ -58,6 +62,7 @@ class Replay(Agent):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=6)
+    p.add_argument("--repeats", type=int, default=3, help="interleaved timings of each path; the best is kept")
     p.add_argument("--eval-episodes", type=int, default=0,
                    help="episodes of the 1- vs 2-worker evaluation (default 2 x --episodes; the target is set on 100)")
     args = p.parse_args()
@@ -65,33 +70,48 @@ def main() -> None:
     acts = {s: record_actions(s) for s in seeds}
 
     env = gym.make(ENV)
-    t0 = time.perf_counter()
-    for s in seeds:
-        env.reset(seed=s)
-        for a in acts[s]:
-            env.step(a)
-    direct = len(seeds) / (time.perf_counter() - t0)
-
     chunked = ChunkExecutor(gym.make(ENV), ExecutorConfig(schedule="full", horizon=H))
-    t0 = time.perf_counter()
-    for s in seeds:
-        chunked.reset(seed=s)
-        for i in range(0, len(acts[s]), H):
-            chunked.step(acts[s][i:i + H])
-    wrapper = len(seeds) / (time.perf_counter() - t0)
-
     tenv, inner = make_env(ENV, "state", ExecutorConfig(schedule="full", horizon=H))
-    policy = AgentPolicy(Replay(None), [k for k in inner.observation_space.spaces if k != "dt"], H, 7)
-    t0 = time.perf_counter()
-    for s in seeds:
-        policy.agent.actions = acts[s]
-        td = tenv.reset(seed=s)
-        tenv.rollout(1000, policy=policy, auto_reset=False, tensordict=td, break_when_any_done=True)
-    torchrl = len(seeds) / (time.perf_counter() - t0)
+    replay = Replay(None)
+    policy = AgentPolicy(replay, [k for k in inner.observation_space.spaces if k != "dt"], H, 7)
+    session = Session(tenv, inner, replay, policy, ENV, "state")
 
-    print(f"episodes/s  direct {direct:.2f}  executor {wrapper:.2f}  torchrl-harness {torchrl:.2f}")
-    print(f"overhead    executor {100 * (direct / wrapper - 1):+.1f}%   torchrl-harness {100 * (direct / torchrl - 1):+.1f}%"
-          "   (target <= 5%)")
+    def direct() -> None:
+        for s in seeds:
+            env.reset(seed=s)
+            for a in acts[s]:
+                env.step(a)
+
+    def executor() -> None:
+        for s in seeds:
+            chunked.reset(seed=s)
+            for i in range(0, len(acts[s]), H):
+                chunked.step(acts[s][i:i + H])
+
+    def harness() -> None:
+        for s in seeds:
+            replay.actions = acts[s]
+            session.run_episode(s)
+
+    def torchrl_rollout() -> None:
+        for s in seeds:
+            replay.actions = acts[s]
+            policy.seed = s
+            td = tenv.reset(seed=s)
+            tenv.rollout(1000, policy=policy, auto_reset=False, tensordict=td, break_when_any_done=True)
+
+    paths = {"direct": direct, "executor": executor, "harness": harness, "torchrl-rollout": torchrl_rollout}
+    best = {name: float("inf") for name in paths}
+    for _ in range(args.repeats):
+        for name, fn in paths.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    rate = {name: len(seeds) / t for name, t in best.items()}
+    print("episodes/s  " + "  ".join(f"{name} {r:.2f}" for name, r in rate.items()))
+    print("overhead    " + "   ".join(f"{name} {100 * (rate['direct'] / rate[name] - 1):+.1f}%"
+                                      for name in ("executor", "harness", "torchrl-rollout"))
+          + "   (target: harness <= 5%)")
 
     n = args.eval_episodes or max(4, 2 * args.episodes)
     rates = {}

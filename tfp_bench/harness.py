@@ -1,11 +1,20 @@
 """The TorchRL side of evaluation: a task wrapped as a TorchRL env whose every step is one
-policy query through the shared executor, an agent wrapped as a TensorDict module, and
-one episode run as a TorchRL rollout.
+policy query through the shared executor (:func:`make_env`), an agent wrapped as a
+TensorDict module (:class:`AgentPolicy`), and one episode as a TensorDict.
+
+:meth:`Session.run_episode` runs the episode in a loop of its own over the executor and
+builds the episode's TensorDict once, at its end, where TorchRL's ``rollout`` builds,
+validates and copies TensorDicts at every query: the same episode and the same entries
+as ``make_env(...)[0].rollout(policy=AgentPolicy(...))`` (a test compares the two), at
+a fraction of the per-query cost (``benchmarks/harness_throughput.py``).
 
 Keys of an episode TensorDict (batch [T], T = queries): the observation keys of the
-track, ``dt`` (1,), ``is_init`` (1,), ``action`` (H, Da) the full chunk the agent
-returned, ``memory`` (d_h,) when the agent exposes one, privileged ``stage``/``success``
-at the query, and under ``next``: ``executed``, ``planned``, ``reward``, ``done`` etc.
+track (``instruction`` as non-tensor data), ``dt`` (1,), ``is_init`` (1,), ``action``
+(H, Da) the full chunk the agent returned, ``memory`` (d_h,) when the agent exposes one,
+privileged ``stage``/``success`` at the query, the agent's ``introspect`` entries when
+it records them, and under ``next``: ``executed``, ``planned``, ``reward`` (1,),
+``terminated``/``truncated``/``done`` (1,) and the privileged ``stage``/``success``
+after the chunk.
 """
 
 from __future__ import annotations
@@ -16,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import GymWrapper, InitTracker, TransformedEnv
@@ -80,23 +89,29 @@ class AgentPolicy(TensorDictModuleBase):
         self.horizon, self.action_dim = horizon, action_dim
         self.seed = 0
 
-    def forward(self, td: TensorDictBase) -> TensorDictBase:
-        if bool(td.get("is_init").item()):
+    def query(self, obs: dict[str, Any], dt: float, is_init: bool
+              ) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]]:
+        """One query of the agent: reset it on ``is_init``, then its checked chunk (H, Da),
+        its memory state (or None) and its introspection ({} unless it records one).
+        ``obs`` holds the track's keys, ``instruction`` as a string."""
+        if is_init:
             self.agent.reset(self.seed)
+        chunk = check_chunk(self.agent.act(obs, dt, obs["instruction"]), self.horizon, self.action_dim,
+                            source=f"the chunk returned by agent {self.agent.name!r}", error=AgentError)
+        mem = self.agent.memory_state()
+        intro = self.agent.introspection() if self.agent.record_introspection else {}
+        return chunk, (None if mem is None else np.asarray(mem)), intro
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
         obs = {k: td.get(k).numpy() for k in self.obs_keys if k != "instruction"}
         instruction = td.get("instruction")
-        instruction = instruction if isinstance(instruction, str) else str(getattr(instruction, "data", instruction))
-        obs["instruction"] = instruction
-        dt = float(td.get("dt").item())
-        chunk = check_chunk(self.agent.act(obs, dt, instruction), self.horizon, self.action_dim,
-                            source=f"the chunk returned by agent {self.agent.name!r}", error=AgentError)
+        obs["instruction"] = instruction if isinstance(instruction, str) else str(getattr(instruction, "data", instruction))
+        chunk, mem, intro = self.query(obs, float(td.get("dt").item()), bool(td.get("is_init").item()))
         td.set("action", torch.as_tensor(chunk, dtype=torch.float32))
-        mem = self.agent.memory_state()
         if mem is not None:
-            td.set("memory", torch.as_tensor(np.asarray(mem), dtype=torch.float32))
-        if self.agent.record_introspection:
-            for key, value in self.agent.introspection().items():
-                td.set((INTROSPECT_KEY, key), torch.as_tensor(np.asarray(value), dtype=torch.float32))
+            td.set("memory", torch.as_tensor(mem, dtype=torch.float32))
+        for key, value in intro.items():
+            td.set((INTROSPECT_KEY, key), torch.as_tensor(np.asarray(value), dtype=torch.float32))
         return td
 
 
@@ -128,12 +143,9 @@ class Session:
         return cls(env, chunked, agent, policy, env_id, obs_mode)
 
     def run_episode(self, seed: int) -> tuple[dict[str, Any], TensorDictBase]:
-        """One episode from ``seed``: its outcome record and its TensorDict (batch [T])."""
-        td = self.env.reset(seed=int(seed))
-        self.policy.seed = int(seed)
-        max_queries = self.chunked.env.spec.max_episode_steps or 10_000
-        rollout = self.env.rollout(max_steps=max_queries, policy=self.policy, auto_reset=False,
-                                   tensordict=td, break_when_any_done=True)
+        """One episode from ``seed``: its outcome record and its TensorDict (batch [T], the
+        keys of the module docstring)."""
+        rollout = self._rollout(int(seed))
         info = self.chunked.last_info
         dts = [dt for _, dt in self.chunked.episode_schedule]
         record = {
@@ -152,6 +164,42 @@ class Session:
             record["perturbation"] = self.chunked.reset_info["perturbation"]
         return record, rollout
 
+    def _rollout(self, seed: int) -> TensorDict:
+        """The episode's queries through the executor, gathered as arrays and stacked into
+        one TensorDict at the end; it stops at the first terminated or truncated chunk,
+        or after the env's step limit in queries (as the TorchRL rollout does)."""
+        obs, info = self.chunked.reset(seed=seed)
+        self.policy.seed = seed
+        max_queries = self.chunked.env.spec.max_episode_steps or 10_000
+        keys = [k for k in self.policy.obs_keys if k != "instruction"]
+        instruction = obs.get("instruction")
+        root: dict[str, list] = {k: [] for k in (*keys, "dt", "is_init", "action", "stage", "success")}
+        nxt: dict[str, list] = {k: [] for k in ("executed", "planned", "reward", "terminated", "truncated",
+                                                "stage", "success")}
+        memory: list[np.ndarray] = []
+        intro: dict[str, list] = {}
+        for q in range(max_queries):
+            chunk, mem, extra = self.policy.query(obs, float(obs["dt"][0]), q == 0)
+            for k in keys:
+                root[k].append(obs[k])
+            root["dt"].append(obs["dt"])
+            root["is_init"].append(q == 0)
+            root["action"].append(chunk)
+            root["stage"].append(info.get("stage", 0))
+            root["success"].append(info.get("success", False))
+            if mem is not None:
+                memory.append(mem)
+            for k, v in extra.items():
+                intro.setdefault(k, []).append(np.asarray(v))
+            obs, reward, terminated, truncated, info = self.chunked.step(chunk)
+            for k, v in (("executed", info["executed"]), ("planned", info["planned"]), ("reward", reward),
+                         ("terminated", terminated), ("truncated", truncated),
+                         ("stage", info.get("stage", 0)), ("success", info.get("success", False))):
+                nxt[k].append(v)
+            if terminated or truncated:
+                break
+        return _episode_tensordict(root, nxt, memory, intro, instruction)
+
     def trace(self, rollout: TensorDictBase):
         """The memory trace (``tfp_bench.memory_trace``) of the episode just run: (TensorDict,
         event names)."""
@@ -162,3 +210,46 @@ class Session:
         close = getattr(self.agent, "close", None)  # an agent holding a connection (RemoteAgent)
         if callable(close):
             close()
+
+
+def _episode_tensordict(root: dict[str, list], nxt: dict[str, list], memory: list[np.ndarray],
+                        intro: dict[str, list], instruction: Any) -> TensorDict:
+    """The episode's per-query lists as one TensorDict (batch [T]), with the dtypes and
+    shapes TorchRL's GymWrapper gives the same entries."""
+    t = len(root["dt"])
+
+    def stack(values: list, dtype: torch.dtype, shape: tuple[int, ...] | None = None) -> torch.Tensor:
+        out = torch.as_tensor(np.stack([np.asarray(v) for v in values]), dtype=dtype)
+        return out if shape is None else out.reshape(t, *shape)
+
+    data: dict[str, Any] = {}
+    for k, values in root.items():
+        if k in ("stage", "success"):
+            continue
+        if k == "is_init":
+            data[k] = stack(values, torch.bool, (1,))
+        elif k in ("action", "dt"):
+            data[k] = stack(values, torch.float32)
+        else:
+            data[k] = torch.as_tensor(np.stack(values))
+    data["stage"] = stack(root["stage"], torch.int64, ())
+    data["success"] = stack(root["success"], torch.bool, ())
+    if memory:
+        data["memory"] = stack(memory, torch.float32)
+    if intro:
+        data[INTROSPECT_KEY] = {k: stack(v, torch.float32) for k, v in intro.items()}
+    after = {"executed": stack(nxt["executed"], torch.int64, ()), "planned": stack(nxt["planned"], torch.int64, ()),
+             "reward": stack(nxt["reward"], torch.float32, (1,)),
+             "terminated": stack(nxt["terminated"], torch.bool, (1,)),
+             "truncated": stack(nxt["truncated"], torch.bool, (1,)),
+             "success": stack(nxt["success"], torch.bool, ())}
+    after["done"] = after["terminated"] | after["truncated"]
+    after["stage"] = stack(nxt["stage"], torch.int64, ())
+    data["next"] = after
+    td = TensorDict(data, batch_size=[t])
+    if instruction is not None:
+        if isinstance(instruction, str):
+            td.set_non_tensor("instruction", instruction)
+        else:
+            td.set("instruction", torch.as_tensor(np.asarray(instruction))[None].expand(t, *np.shape(instruction)).clone())
+    return td
