@@ -318,7 +318,43 @@ def test_perturbations_camera_language_and_noise_apply_and_a_clean_reset_undoes_
         assert np.array_equal(o["proprio"], c["proprio"])
     o, info = env.reset(seed=seed, options={"perturbation": None})
     assert "perturbation" not in info and all(np.array_equal(np.asarray(o[k]), np.asarray(c[k])) for k in c)
-    for dim in ("light", "background", "robot", "layout"):
+    for dim in ("light", "background"):
         with pytest.raises(ValueError, match=f"{dim} perturbation is not available on ShellGameTouch"):
             env.reset(seed=seed, options={"perturbation": f"{dim}:1"})
     env.close()
+
+
+def test_robot_and_layout_perturbations_move_the_start_and_the_mugs_only():
+    seed = 1_000_005
+    env = gym.make("TFP/ShellGameTouch-v0", obs_mode="state")
+    c, _ = env.reset(seed=seed)
+    mugs0, ball0 = env.unwrapped.mug_positions(), env.unwrapped.ball_position()
+    applied = []
+    for level in (1, 3, 5):
+        o, info = env.reset(seed=seed, options={"perturbation": f"robot:{level}"})
+        p = info["perturbation"]
+        dq = o["proprio"][:7] - c["proprio"][:7]
+        np.testing.assert_allclose(np.linalg.norm(dq), p["applied_rad"], atol=1e-5)
+        assert 0.1 * (level - 1) < p["applied_rad"] <= 0.1 * level
+        np.testing.assert_array_equal(env.unwrapped.mug_positions(), mugs0)
+        assert o["instruction"] == c["instruction"] and env.unwrapped.tcp_position()[2] > 0.15
+        applied.append(p["applied_rad"])
+    assert applied == sorted(applied)
+    for level in (1, 5):
+        o, info = env.reset(seed=seed, options={"perturbation": f"layout:{level}"})
+        shift = np.asarray(info["perturbation"]["shift"])
+        np.testing.assert_allclose(env.unwrapped.mug_positions()[:, :2] - mugs0[:, :2], np.tile(shift, (3, 1)), atol=1e-6)
+        np.testing.assert_allclose(env.unwrapped.ball_position()[:2] - ball0[:2], shift, atol=1e-6)
+        np.testing.assert_array_equal(o["proprio"], c["proprio"])
+    o, _ = env.reset(seed=seed)  # a clean reset undoes both
+    assert all(np.array_equal(np.asarray(o[k]), np.asarray(c[k])) for k in c)
+    env.close()
+
+
+@pytest.mark.slow
+def test_the_oracle_solves_perturbed_robot_and_layout_episodes(tmp_path):
+    from tfp_bench.evaluation import EvalConfig, evaluate
+
+    for p in ("robot:5", "layout:5"):
+        doc = evaluate(EvalConfig(env_id=ENV_ID, agent="oracle", episodes=6, workers=1, perturbation=p), tmp_path / p)
+        assert doc["summary"]["successes"] >= 5, p

@@ -195,6 +195,7 @@ class ShellGameTouchEnv(gym.Env):
         self.perturbation = _check_perturbation(parse_perturbation(perturbation))
         self._perturbed = EpisodePerturbation.none()
         self._camera_pose: np.ndarray | None = None
+        self._kinematics: tuple | None = None   # (pinocchio model, TCP link index, arm joint limits)
         self.cameras = {k: v for k, v in CAMERAS.items()
                         if "rgb" in obs_mode and (k != "hand_rgb" or self.config.robot_uids == "panda_wristcam")}
         self.task = ShellGameTouchTask(
@@ -235,9 +236,14 @@ class ShellGameTouchEnv(gym.Env):
         super().reset(seed=seed)
         if seed is None:
             seed = int(self.np_random.integers(2**31 - 1))
-        self._perturbed = pert = EpisodePerturbation.draw(perturbation, seed)
+        self._perturbed = pert = EpisodePerturbation.draw(perturbation, seed, n_joints=ARM_JOINTS)
         self.instruction = pert.instruction(self._task_instruction)
-        raw, info = self.task.reset(seed=int(seed), options=options)
+        task_options = dict(options)
+        if pert.dim == "layout":
+            task_options["layout_shift"] = pert.params["shift"]
+        elif pert.dim == "robot":
+            task_options["arm_offset"] = self._arm_offset(pert)
+        raw, info = self.task.reset(seed=int(seed), options=task_options)
         if self._pose_camera(pert):   # ManiSkill's reset puts the sensors back; the first frame again, orbited
             raw = self.task.get_obs()
         info = self._info(info)
@@ -245,6 +251,31 @@ class ShellGameTouchEnv(gym.Env):
         if pert.dim is not None:
             info = {**info, "perturbation": pert.info(self.info_mode)}
         return self._observation(raw), info
+
+    def _arm_offset(self, pert: EpisodePerturbation) -> list[float]:
+        """The robot dimension's offset (7,) of the arm's start joints from the rest pose:
+        the drawn radius along the drawn direction, else the other way, then half as far
+        (``EpisodePerturbation.robot_start``), until the joints are inside the Panda's
+        limits and the TCP, by forward kinematics, at least ``START_CLEARANCE`` above the
+        table. ManiSkill's small start noise is added on top, as in a clean episode."""
+        from .task import REST_QPOS
+
+        robot = self.task.agent.robot
+        if self._kinematics is None:
+            links = [link.name for link in robot.get_links()]
+            self._kinematics = (robot.create_pinocchio_model(), links.index(self.task.agent.tcp.name),
+                                _np(robot.get_qlimits())[0][:ARM_JOINTS])
+        model, tcp, limits = self._kinematics
+        q0 = REST_QPOS[:ARM_JOINTS].astype(np.float64)
+
+        def feasible(q: np.ndarray) -> bool:
+            full = REST_QPOS.astype(np.float64).copy()
+            full[:ARM_JOINTS] = q
+            model.compute_forward_kinematics(full)
+            inside = bool((q > limits[:, 0]).all() and (q < limits[:, 1]).all())
+            return inside and float(model.get_link_pose(tcp).p[2]) > START_CLEARANCE
+
+        return (pert.robot_start(q0, feasible) - q0).tolist()
 
     def _pose_camera(self, pert: EpisodePerturbation) -> bool:
         """Under the camera dimension, the static camera orbited (after ManiSkill's reset,
@@ -291,6 +322,10 @@ class ShellGameTouchEnv(gym.Env):
     def mug_positions(self) -> np.ndarray:
         """(3, 3) the mugs' table positions (also while they are lifted out). Privileged."""
         return _np(self.task.mug_table_xyz[0]).astype(np.float64)
+
+    def ball_position(self) -> np.ndarray:
+        """(3,) the ball's position (also while a mug covers it). Privileged."""
+        return _np(self.task.ball.pose.p[0]).astype(np.float64)
 
     def tcp_position(self) -> np.ndarray:
         return _np(self.task.agent.tcp.pose.p[0]).astype(np.float64)
@@ -346,9 +381,14 @@ class ShellGameTouchEnv(gym.Env):
 
 #: the dimensions ShellGameTouch takes. Light and background are not among them: the
 #: cameras render with ManiSkill's minimal shader, which ignores the scene's lights (their
-#: colours change nothing in the image); robot and layout need ManiSkill's episode
-#: initialisation changed (not yet)
-PERTURBATIONS: tuple[str, ...] = ("camera", "language", "noise")
+#: colours change nothing in the image). ``robot`` offsets the Panda's start joints,
+#: ``layout`` moves the three mugs and the ball together (the task's episode options
+#: ``arm_offset`` and ``layout_shift``)
+PERTURBATIONS: tuple[str, ...] = ("camera", "robot", "language", "noise", "layout")
+ARM_JOINTS = 7
+#: the robot dimension keeps the TCP this high above the table at the start (m), above
+#: the lifted mugs' table positions and the ball
+START_CLEARANCE = 0.15
 
 
 def _check_perturbation(p: Perturbation | None) -> Perturbation | None:

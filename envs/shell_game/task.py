@@ -141,6 +141,8 @@ class ShellGameTouchTask(BaseEnv):
             rng = self._batched_episode_rng[env_idx]
             centre = torch.as_tensor(rng.uniform(-self.CENTRE_RANGE, self.CENTRE_RANGE, size=(2,)),
                                      dtype=torch.float32).reshape(b, 2)
+            if options.get("layout_shift") is not None:   # the layout perturbation: the whole layout moved (m)
+                centre = centre + torch.as_tensor(options["layout_shift"], dtype=torch.float32).reshape(1, 2)
             cup = torch.as_tensor(rng.randint(0, 3), dtype=torch.long).reshape(b)
             if options.get("ball_mug") is not None:   # analysis/tests: same episode, other answer
                 cup = torch.full((b,), int(options["ball_mug"]), dtype=torch.long)
@@ -161,6 +163,8 @@ class ShellGameTouchTask(BaseEnv):
             self.ball.set_pose(Pose.create_from_pq(p=ball))
             qpos = torch.as_tensor(REST_QPOS, dtype=torch.float32).repeat(b, 1)
             qpos[:, :7] += noise
+            if options.get("arm_offset") is not None:     # the robot perturbation: start joints offset (rad)
+                qpos[:, :7] += torch.as_tensor(options["arm_offset"], dtype=torch.float32).reshape(1, 7)
             self.agent.reset(qpos)
             self.agent.robot.set_root_pose(sapien.Pose([-0.615, 0, 0]))
             hidden = self._hidden_after_step()
