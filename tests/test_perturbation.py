@@ -14,6 +14,7 @@ import tfp_bench  # noqa: F401  (registers the ids)
 from tfp_bench.envs.perturbation import DIMENSIONS, LEVELS, Perturbation, draw, parse_perturbation
 from tfp_bench.envs.perturbation.language import paraphrase
 from tfp_bench.envs.perturbation.noise import corrupt
+from tfp_bench.envs.perturbation.spec import NOISE_KINDS
 
 pytestmark = pytest.mark.mujoco
 
@@ -77,11 +78,11 @@ def test_paraphrases_keep_counts_colours_and_objects_and_are_deterministic():
 
 
 @pytest.mark.parametrize("shape", [(37, 53, 3), (2, 64, 64, 3), (256, 256, 3)])
-@pytest.mark.parametrize("kind", ["gaussian_noise", "gaussian_blur", "motion_blur"])
+@pytest.mark.parametrize("kind", NOISE_KINDS)
 def test_noise_works_on_any_image_size_and_batch_and_grows_with_magnitude(shape, kind):
     img = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
     diffs = []
-    for m in (0.05, 0.1) if kind == "gaussian_noise" else (1.0, 3.0):
+    for m in {"gaussian_noise": (0.05, 0.1), "zoom_blur": (0.06, 0.24), "fog": (0.1, 0.5)}.get(kind, (1.0, 3.0)):
         out = corrupt(img, kind, m, 30.0, np.random.default_rng(1))
         assert out.shape == img.shape and out.dtype == np.uint8
         diffs.append(np.abs(out.astype(int) - img).mean())

@@ -71,11 +71,13 @@ class EpisodePerturbation:
 
     def corrupt(self, image: np.ndarray) -> np.ndarray:
         """The static camera's frame (H, W, 3) uint8, corrupted under ``noise`` (a new
-        draw of the episode's noise stream for every frame)."""
+        draw of the episode's noise stream for every frame; fog's field is drawn once)."""
         if self._frames is None:
             return image
         p = self.params
-        return corrupt(image, p["kind"], p["magnitude"], p["angle_deg"], self._frames)
+        # fog is one field for the episode (the same draw every frame), the others per frame
+        rng = np.random.default_rng(p["frame_seed"]) if p["kind"] == "fog" else self._frames
+        return corrupt(image, p["kind"], p["magnitude"], p["angle_deg"], rng)
 
     def info(self, mode: str = "readable") -> Any:
         """``info["perturbation"]``: ``params`` (readable), or (3,) float64 [dimension index,

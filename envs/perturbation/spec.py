@@ -13,7 +13,7 @@ distance), each level's band starting where the one below ends, so the recorded
 | language | words of the instruction replaced or reworded: L edits | which ones (the grammar in ``language.py``) |
 | light | relative change of every light's brightness in (0.1(L-1), 0.1L] | darker or brighter, the key light tilted up to 6L deg |
 | background | RGB distance (0-1 per channel) of the table's and floor's new colours in (0.1(L-1), 0.1L] | the colour direction |
-| noise | corruption strength of the static camera's image (see ``noise.py``) | the corruption: gaussian noise, gaussian blur or motion blur |
+| noise | corruption strength of the static camera's image (see ``noise.py``) | the corruption: gaussian noise, gaussian, motion, zoom or glass blur, or fog |
 | layout | shift of the task's whole layout, metres in (0.01(L-1), 0.01L] | its direction |
 
 Every draw comes from the episode's own stream (``PERTURB_STREAM``), independent of the
@@ -33,13 +33,19 @@ DIMENSIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "backgrou
 LEVELS: tuple[int, ...] = (1, 2, 3, 4, 5)
 #: the dimensions that change what a camera sees (state-track agents are blind to them)
 IMAGE_DIMENSIONS: frozenset[str] = frozenset({"camera", "light", "background", "noise"})
-NOISE_KINDS: tuple[str, ...] = ("gaussian_noise", "gaussian_blur", "motion_blur")
-#: per noise kind: (unit, magnitude per level); gaussian noise is the pixel std as a
-#: fraction of 255, the blurs' sigma and length are in pixels at 128 px width (scaled to
+#: LIBERO-plus's five ImageNet-C corruptions of the static camera (motion, gaussian, zoom
+#: and glass blur, fog) and gaussian pixel noise
+NOISE_KINDS: tuple[str, ...] = ("gaussian_noise", "gaussian_blur", "motion_blur", "zoom_blur", "fog", "glass_blur")
+#: per noise kind: (unit, magnitude per level); gaussian noise is the pixel std and fog
+#: the fractal's amplitude as fractions of 255, zoom blur the largest zoom minus 1, the
+#: other blurs' sigma, length or pixel displacement in pixels at 128 px width (scaled to
 #: the image's width)
 NOISE_SCALE: dict[str, tuple[str, float]] = {"gaussian_noise": ("fraction of 255", 0.03),
                                              "gaussian_blur": ("px at 128 px width", 0.6),
-                                             "motion_blur": ("px at 128 px width", 2.0)}
+                                             "motion_blur": ("px at 128 px width", 2.0),
+                                             "zoom_blur": ("zoom factor - 1", 0.06),
+                                             "fog": ("fraction of 255", 0.12),
+                                             "glass_blur": ("px at 128 px width", 0.8)}
 
 
 @dataclass(frozen=True)
