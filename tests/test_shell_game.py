@@ -318,9 +318,29 @@ def test_perturbations_camera_language_and_noise_apply_and_a_clean_reset_undoes_
         assert np.array_equal(o["proprio"], c["proprio"])
     o, info = env.reset(seed=seed, options={"perturbation": None})
     assert "perturbation" not in info and all(np.array_equal(np.asarray(o[k]), np.asarray(c[k])) for k in c)
-    for dim in ("light", "background"):
-        with pytest.raises(ValueError, match=f"{dim} perturbation is not available on ShellGameTouch"):
-            env.reset(seed=seed, options={"perturbation": f"{dim}:1"})
+    with pytest.raises(ValueError, match="background perturbation is not available on ShellGameTouch"):
+        env.reset(seed=seed, options={"perturbation": "background:1"})
+    env.close()
+
+
+@pytest.mark.parametrize("rebuild", [True, False])
+def test_the_light_perturbation_shades_both_cameras_and_a_clean_reset_restores_it(rebuild):
+    seed = 1_000_003
+    env = gym.make("TFP/ShellGameTouch-v0", obs_mode="rgb", rebuild_on_reset=rebuild)
+    c, _ = env.reset(seed=seed)
+    brightness = []
+    for level in (1, 5):
+        o, info = env.reset(seed=seed, options={"perturbation": f"light:{level}"})
+        p = info["perturbation"]
+        assert p["dim"] == "light" and abs(p["ambient"] - 0.3 * p["scale"]) < 1e-6
+        for cam in ("base_rgb", "hand_rgb"):   # a light reaches every camera
+            assert not np.array_equal(o[cam], c[cam]), (level, cam)
+        np.testing.assert_array_equal(o["proprio"], c["proprio"])
+        assert o["instruction"] == c["instruction"]
+        brightness.append((np.abs(o["base_rgb"].astype(int) - c["base_rgb"]).mean(), p["magnitude"]))
+    assert brightness[0][0] < brightness[1][0] and brightness[0][1] < brightness[1][1]   # more light change, more change
+    o, info = env.reset(seed=seed)
+    assert "perturbation" not in info and all(np.array_equal(np.asarray(o[k]), np.asarray(c[k])) for k in c)
     env.close()
 
 

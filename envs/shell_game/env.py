@@ -243,6 +243,16 @@ class ShellGameTouchEnv(gym.Env):
             task_options["layout_shift"] = pert.params["shift"]
         elif pert.dim == "robot":
             task_options["arm_offset"] = self._arm_offset(pert)
+        light = ((float(pert.params["scale"]), float(pert.params["tilt_deg"]), float(pert.params["tilt_azimuth_deg"]))
+                 if pert.dim == "light" else None)
+        if light != self.task.light:   # lights are built with the scene: a change rebuilds it
+            self.task.light = light
+            task_options["reconfigure"] = True
+        if light is not None:
+            from .task import tilted
+
+            pert.record({"ambient": round(0.3 * light[0], 6),
+                         "key_light_direction": tilted(self.task.KEY_LIGHT, light[1], light[2]).round(6).tolist()})
         raw, info = self.task.reset(seed=int(seed), options=task_options)
         if self._pose_camera(pert):   # ManiSkill's reset puts the sensors back; the first frame again, orbited
             raw = self.task.get_obs()
@@ -379,12 +389,13 @@ class ShellGameTouchEnv(gym.Env):
         return info
 
 
-#: the dimensions ShellGameTouch takes. Light and background are not among them: the
-#: cameras render with ManiSkill's minimal shader, which ignores the scene's lights (their
-#: colours change nothing in the image). ``robot`` offsets the Panda's start joints,
+#: the dimensions ShellGameTouch takes. ``light`` scales the ambient and both directional
+#: lights and tilts the key light (``ShellGameTouchTask._load_lighting``; the minimal
+#: shader the cameras use shades with them); ``robot`` offsets the Panda's start joints,
 #: ``layout`` moves the three mugs and the ball together (the task's episode options
-#: ``arm_offset`` and ``layout_shift``)
-PERTURBATIONS: tuple[str, ...] = ("camera", "robot", "language", "noise", "layout")
+#: ``arm_offset`` and ``layout_shift``). Not ``background``: the table's and ground's
+#: materials are textured, and SAPIEN 3.0's run-time colour edits of them change no pixel
+PERTURBATIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "noise", "layout")
 ARM_JOINTS = 7
 #: the robot dimension keeps the TCP this high above the table at the start (m), above
 #: the lifted mugs' table positions and the ball

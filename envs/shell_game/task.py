@@ -56,6 +56,25 @@ REST_QPOS = np.array([0.0, 0.0, 0.0, -2 * np.pi / 3, 0.0, 2 * np.pi / 3, np.pi /
 INSTRUCTION = "touch the mug that hides the red ball"
 
 
+def tilted(direction: tuple[float, ...], tilt_deg: float, azimuth_deg: float) -> np.ndarray:
+    """The unit vector of ``direction`` turned by ``tilt_deg`` towards the perpendicular
+    at ``azimuth_deg`` (measured in the plane normal to it from its component along z).
+
+    Example:
+        >>> v = tilted((0.0, 0.0, -1.0), 90.0, 0.0)
+        >>> [round(float(c), 6) + 0.0 for c in v]
+        [1.0, 0.0, 0.0]
+    """
+    d = np.asarray(direction, np.float64)
+    d = d / np.linalg.norm(d)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = ref - d * (ref @ d)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    t, a = np.deg2rad(tilt_deg), np.deg2rad(azimuth_deg)
+    return np.cos(t) * d + np.sin(t) * (np.cos(a) * e1 + np.sin(a) * e2)
+
+
 @register_env(MANISKILL_ID, max_episode_steps=MAX_EPISODE_STEPS)
 class ShellGameTouchTask(BaseEnv):
     """The batched ManiSkill task; its defaults and its ``success`` and ``fail`` are in the
@@ -118,6 +137,22 @@ class ShellGameTouchTask(BaseEnv):
     def _default_human_render_camera_configs(self):
         pose = sapien_utils.look_at([0.6, 0.7, 0.6], [0.0, 0.0, 0.15])
         return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
+
+    #: ``(scale, tilt_deg, tilt_azimuth_deg)`` of the light perturbation the next scene
+    #: build uses (None: nominal); ``env.py`` sets it and asks for a rebuild when it changes
+    light: tuple[float, float, float] | None = None
+    KEY_LIGHT = (1.0, 1.0, -1.0)   # ManiSkill's default lighting: this key light, one from above, ambient 0.3
+
+    def _load_lighting(self, options: dict) -> None:
+        """ManiSkill's default lighting (``BaseEnv._load_lighting``), with the light
+        perturbation applied when ``light`` is set: every light's colour and the ambient
+        scaled by ``scale``, the key light tilted by ``tilt_deg`` towards
+        ``tilt_azimuth_deg`` (about its own direction)."""
+        scale, tilt, azimuth = self.light if self.light is not None else (1.0, 0.0, 0.0)
+        self.scene.set_ambient_light([0.3 * scale] * 3)
+        self.scene.add_directional_light(tilted(self.KEY_LIGHT, tilt, azimuth).tolist(), [scale] * 3,
+                                         shadow=self.enable_shadow, shadow_scale=5, shadow_map_size=2048)
+        self.scene.add_directional_light([0, 0, -1], [scale] * 3)
 
     def _load_agent(self, options: dict) -> None:
         super()._load_agent(options, sapien.Pose(p=[-0.615, 0, 0]))
