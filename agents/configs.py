@@ -8,6 +8,8 @@ from .memory import MEMORIES, memory_names, memory_spec
 
 #: the built-in learned agents: one per row of ``memory.MEMORIES``
 AGENT_NAMES: tuple[str, ...] = tuple(MEMORIES)
+#: the camera encoders ``model.image_cnn`` builds
+IMAGE_ENCODERS: tuple[str, ...] = ("pool", "keypoints")
 
 
 @dataclass(frozen=True)
@@ -68,8 +70,9 @@ class PolicyConfig:
             raise ValueError(f"PolicyConfig.d_h must be 0 for the memoryless {self.memory!r} agent, got {self.d_h}")
         if stateful and self.d_h < 2:
             raise ValueError(f"PolicyConfig.d_h must be >= 2 for memory {self.memory!r}, got {self.d_h}")
-        if self.image_encoder not in ("pool", "keypoints"):
-            raise ValueError(f"PolicyConfig.image_encoder: unknown {self.image_encoder!r}; valid: pool, keypoints")
+        if self.image_encoder not in IMAGE_ENCODERS:
+            raise ValueError(f"PolicyConfig.image_encoder: unknown {self.image_encoder!r}; "
+                             f"valid: {', '.join(IMAGE_ENCODERS)}")
         if self.nominal_dt <= 0:
             raise ValueError(f"PolicyConfig.nominal_dt must be > 0, got {self.nominal_dt}")
 

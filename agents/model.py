@@ -14,7 +14,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .configs import PolicyConfig
+from .configs import IMAGE_ENCODERS, PolicyConfig
 from .memory import build_memory
 
 
@@ -69,9 +69,6 @@ def image_cnn(kind: str, out: int) -> nn.Module:
             nn.Conv2d(32, 32, 1),
             SpatialSoftmax(), nn.Linear(2 * 32, out))
     raise ValueError(f"unknown image encoder {kind!r}; valid: {', '.join(IMAGE_ENCODERS)}")
-
-
-IMAGE_ENCODERS: tuple[str, ...] = ("pool", "keypoints")
 
 
 class SpatialSoftmax(nn.Module):

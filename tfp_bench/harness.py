@@ -173,9 +173,8 @@ class Session:
         max_queries = self.chunked.env.spec.max_episode_steps or 10_000
         keys = [k for k in self.policy.obs_keys if k != "instruction"]
         instruction = obs.get("instruction")
-        root: dict[str, list] = {k: [] for k in (*keys, "dt", "is_init", "action", "stage", "success")}
-        nxt: dict[str, list] = {k: [] for k in ("executed", "planned", "reward", "terminated", "truncated",
-                                                "stage", "success")}
+        root: dict[str, list] = {k: [] for k in (*keys, *_ROOT_ENTRIES)}
+        nxt: dict[str, list] = {k: [] for k in _NEXT_ENTRIES}
         memory: list[np.ndarray] = []
         intro: dict[str, list] = {}
         for q in range(max_queries):
@@ -212,39 +211,34 @@ class Session:
             close()
 
 
+#: dtype and per-query shape (None: as stacked) of the episode TensorDict's fixed entries,
+#: as TorchRL's GymWrapper gives them; observation entries keep their own dtype
+_ROOT_ENTRIES: dict[str, tuple[torch.dtype, tuple[int, ...] | None]] = {
+    "dt": (torch.float32, None), "is_init": (torch.bool, (1,)), "action": (torch.float32, None),
+    "stage": (torch.int64, ()), "success": (torch.bool, ())}
+_NEXT_ENTRIES: dict[str, tuple[torch.dtype, tuple[int, ...] | None]] = {
+    "executed": (torch.int64, ()), "planned": (torch.int64, ()), "reward": (torch.float32, (1,)),
+    "terminated": (torch.bool, (1,)), "truncated": (torch.bool, (1,)), "stage": (torch.int64, ()),
+    "success": (torch.bool, ())}
+
+
 def _episode_tensordict(root: dict[str, list], nxt: dict[str, list], memory: list[np.ndarray],
                         intro: dict[str, list], instruction: Any) -> TensorDict:
     """The episode's per-query lists as one TensorDict (batch [T]), with the dtypes and
-    shapes TorchRL's GymWrapper gives the same entries."""
+    shapes TorchRL's GymWrapper gives the same entries (``_ROOT_ENTRIES``, ``_NEXT_ENTRIES``)."""
     t = len(root["dt"])
 
-    def stack(values: list, dtype: torch.dtype, shape: tuple[int, ...] | None = None) -> torch.Tensor:
+    def stack(values: list, dtype: torch.dtype | None = None, shape: tuple[int, ...] | None = None) -> torch.Tensor:
         out = torch.as_tensor(np.stack([np.asarray(v) for v in values]), dtype=dtype)
         return out if shape is None else out.reshape(t, *shape)
 
-    data: dict[str, Any] = {}
-    for k, values in root.items():
-        if k in ("stage", "success"):
-            continue
-        if k == "is_init":
-            data[k] = stack(values, torch.bool, (1,))
-        elif k in ("action", "dt"):
-            data[k] = stack(values, torch.float32)
-        else:
-            data[k] = torch.as_tensor(np.stack(values))
-    data["stage"] = stack(root["stage"], torch.int64, ())
-    data["success"] = stack(root["success"], torch.bool, ())
+    data: dict[str, Any] = {k: stack(v, *_ROOT_ENTRIES.get(k, (None, None))) for k, v in root.items()}
     if memory:
         data["memory"] = stack(memory, torch.float32)
     if intro:
         data[INTROSPECT_KEY] = {k: stack(v, torch.float32) for k, v in intro.items()}
-    after = {"executed": stack(nxt["executed"], torch.int64, ()), "planned": stack(nxt["planned"], torch.int64, ()),
-             "reward": stack(nxt["reward"], torch.float32, (1,)),
-             "terminated": stack(nxt["terminated"], torch.bool, (1,)),
-             "truncated": stack(nxt["truncated"], torch.bool, (1,)),
-             "success": stack(nxt["success"], torch.bool, ())}
+    after = {k: stack(nxt[k], *spec) for k, spec in _NEXT_ENTRIES.items()}
     after["done"] = after["terminated"] | after["truncated"]
-    after["stage"] = stack(nxt["stage"], torch.int64, ())
     data["next"] = after
     td = TensorDict(data, batch_size=[t])
     if instruction is not None:

@@ -249,10 +249,8 @@ class ShellGameTouchEnv(gym.Env):
             self.task.light = light
             task_options["reconfigure"] = True
         if light is not None:
-            from .task import tilted
-
-            pert.record({"ambient": round(0.3 * light[0], 6),
-                         "key_light_direction": tilted(self.task.KEY_LIGHT, light[1], light[2]).round(6).tolist()})
+            ambient, key, _ = self.task.lighting()
+            pert.record({"ambient": round(ambient, 6), "key_light_direction": key.round(6).tolist()})
         raw, info = self.task.reset(seed=int(seed), options=task_options)
         if self._pose_camera(pert):   # ManiSkill's reset puts the sensors back; the first frame again, orbited
             raw = self.task.get_obs()

@@ -143,15 +143,20 @@ class ShellGameTouchTask(BaseEnv):
     light: tuple[float, float, float] | None = None
     KEY_LIGHT = (1.0, 1.0, -1.0)   # ManiSkill's default lighting: this key light, one from above, ambient 0.3
 
-    def _load_lighting(self, options: dict) -> None:
-        """ManiSkill's default lighting (``BaseEnv._load_lighting``), with the light
-        perturbation applied when ``light`` is set: every light's colour and the ambient
-        scaled by ``scale``, the key light tilted by ``tilt_deg`` towards
-        ``tilt_azimuth_deg`` (about its own direction)."""
+    def lighting(self) -> tuple[float, np.ndarray, float]:
+        """(ambient level, key light direction (3,), colour scale) of the next scene build:
+        ManiSkill's default lighting, with the light perturbation applied when ``light`` is
+        set: every light's colour and the ambient scaled by ``scale``, the key light tilted
+        by ``tilt_deg`` towards ``tilt_azimuth_deg`` (about its own direction)."""
         scale, tilt, azimuth = self.light if self.light is not None else (1.0, 0.0, 0.0)
-        self.scene.set_ambient_light([0.3 * scale] * 3)
-        self.scene.add_directional_light(tilted(self.KEY_LIGHT, tilt, azimuth).tolist(), [scale] * 3,
-                                         shadow=self.enable_shadow, shadow_scale=5, shadow_map_size=2048)
+        return 0.3 * scale, tilted(self.KEY_LIGHT, tilt, azimuth), scale
+
+    def _load_lighting(self, options: dict) -> None:
+        """ManiSkill's default lighting (``BaseEnv._load_lighting``) as :meth:`lighting` gives it."""
+        ambient, key, scale = self.lighting()
+        self.scene.set_ambient_light([ambient] * 3)
+        self.scene.add_directional_light(key.tolist(), [scale] * 3, shadow=self.enable_shadow, shadow_scale=5,
+                                         shadow_map_size=2048)
         self.scene.add_directional_light([0, 0, -1], [scale] * 3)
 
     def _load_agent(self, options: dict) -> None:
