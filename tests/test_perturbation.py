@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401  (registers the ids)
-from tfp_bench.envs.perturbation import DIMENSIONS, LEVELS, Perturbation, draw, parse_perturbation
+from tfp_bench.envs.perturbation import DIMENSIONS, LAYOUT_KINDS, LEVELS, Perturbation, draw, parse_perturbation
 from tfp_bench.envs.perturbation.language import paraphrase
 from tfp_bench.envs.perturbation.noise import corrupt
 from tfp_bench.envs.perturbation.spec import NOISE_KINDS
@@ -52,6 +52,28 @@ def test_recorded_magnitudes_grow_with_the_level_for_every_seed(dim):
             kinds = {draw(Perturbation(dim, L), Perturbation(dim, L).rng(seed))["kind"] for L in LEVELS}
             assert len(kinds) == 1
         assert all(a < b for a, b in zip(mags, mags[1:])), (dim, seed, mags)
+
+
+def test_a_layout_with_distractors_draws_the_kind_after_the_shift_and_counts_objects_by_level():
+    kinds = set()
+    for seed in range(40):
+        per_level = []
+        for L in LEVELS:
+            p = Perturbation("layout", L)
+            one, both = draw(p, p.rng(seed)), draw(p, p.rng(seed), layout_kinds=LAYOUT_KINDS)
+            assert "kind" not in one and one["unit"] == "m (layout shift)"   # an env with one kind: as before
+            if both["kind"] == "shift":
+                assert both["shift"] == one["shift"] and both["magnitude"] == one["magnitude"]
+            else:
+                assert (both["magnitude"], both["unit"]) == (L, "distractor objects") and "shift" not in both
+            per_level.append(both["kind"])
+        assert len(set(per_level)) == 1   # one seed draws one kind at every level
+        kinds.add(per_level[0])
+    assert kinds == set(LAYOUT_KINDS)
+    p = Perturbation("layout", 2)
+    for bad in ((), ("shift", "clutter")):
+        with pytest.raises(ValueError, match="layout kinds must be"):
+            draw(p, p.rng(0), layout_kinds=bad)
 
 
 def test_the_same_seed_draws_the_same_parameters_and_another_seed_others():

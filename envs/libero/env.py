@@ -28,6 +28,7 @@ from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric
                       instruction_entry, instruction_entry_space, validate_box_action)
 from ..perturbation import EpisodePerturbation, parse_perturbation
 from ..perturbation.mujoco_edits import ModelEdits
+from . import distractors
 from .geometry import body_aabb, free_joint
 from .premise import REST_SPEED
 from .suites import (INIT_STATES_PER_TASK, MAX_SETTLE_STEPS, RESEAT, TASKS_PER_SUITE, WAIT_ACTION, WAIT_STEPS,
@@ -35,6 +36,8 @@ from .suites import (INIT_STATES_PER_TASK, MAX_SETTLE_STEPS, RESEAT, TASKS_PER_S
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["libero"].obs_modes
 CAMERAS = {"front_rgb": "agentview", "wrist_rgb": "robot0_eye_in_hand"}
+#: the layout kinds a LIBERO scene takes (it is rebuilt with distractor objects)
+LAYOUT_KINDS = ("shift", "distractors")
 #: the random stream LIBERO's global-RNG draws (fixture jitter, sampled layouts, robot
 #: start noise) take from the episode seed
 LIBERO_STREAM = 19
@@ -79,7 +82,8 @@ class LiberoConfig:
             picks it, see :func:`episode_of`).
         image_size: (height, width) of each camera in the rgb modes.
         max_task_envs: how many tasks' LIBERO envs a suite env keeps built (about 1 GB
-            each); the least recently used one is closed when another is needed.
+            each); the least recently used one is closed when another is needed. Under
+            ``layout``, one scene rebuilt with distractor objects is kept beside them.
         control_dt: seconds per env step (LIBERO runs at 20 Hz; fixed).
         fixes: apply the two start fixes for MuJoCo >= 3.4 (see ``LiberoEnv``); False
             runs LIBERO's plain procedure (10 wait steps), for the premise survey.
@@ -116,6 +120,16 @@ def _restore_grippers(env: Any) -> None:
     it where the last episode ended, so the next episode's fingers would depend on it."""
     for robot in env.robots:
         robot.gripper.current_action = np.zeros(robot.gripper.dof)
+
+
+def _make_current(env: Any) -> None:
+    """Make ``env``'s offscreen GL context the current one. robosuite makes a context
+    current only when it is built, and renders into whichever is current, so with two
+    scenes built in one process (a suite's tasks, a scene rebuilt with distractors) the
+    older one would draw with the newer one's textures."""
+    ctx = getattr(env.env.sim, "_render_context_offscreen", None)
+    if ctx is not None:
+        ctx.gl_ctx.make_current()
 
 
 def _quat_xyzw_to_axis_angle(q: np.ndarray) -> np.ndarray:
@@ -230,6 +244,11 @@ class LiberoEnv(gym.Env):
             obs["instruction"] = entry
         self.observation_space = spaces.Dict(obs)
         self._envs: dict[int, Any] = {}
+        #: the scene rebuilt with distractor objects: ((task, categories), LIBERO env, edits), the last one only
+        self._distracted: tuple[tuple[int, tuple[str, ...]], Any, ModelEdits | None] | None = None
+        self._current: Any = None          # the LIBERO env of the episode
+        self._problems: Any = None         # a temporary folder for the rebuilt BDDL problems
+        self._distractors: list[str] = []  # the episode's distractor object names
         #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
         #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
         self.perturbation = parse_perturbation(perturbation)
@@ -249,8 +268,15 @@ class LiberoEnv(gym.Env):
 
     @property
     def sim_env(self):
-        """LIBERO's own env of the current task (privileged: experts and checks read it)."""
-        return self._libero_env(self.task.task_id).env
+        """LIBERO's own env of the current episode (privileged: experts and checks read it)."""
+        return self._episode_env().env
+
+    def _episode_env(self):
+        """The LIBERO env the episode runs in: the task's, or its scene rebuilt with the
+        episode's distractors."""
+        if self._current is None:
+            self._current = self._libero_env(self.task.task_id)
+        return self._current
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Options: ``init_state`` (0-49) runs that stored init state of the seed's task.
@@ -270,15 +296,30 @@ class LiberoEnv(gym.Env):
         if k_opt is not None:
             k = int(k_opt)
         self.task, self.init_state, self._steps = self.tasks[task_id], (-1 if k is None else k), 0
-        env = self._libero_env(task_id)
+        pert = EpisodePerturbation.draw(perturbation, seed, n_joints=7, layout_kinds=LAYOUT_KINDS)
+        placer = None
+        if pert.params.get("kind") == "distractors":
+            placer = np.random.default_rng(pert.params["distractor_seed"])
+            classes = distractors.choose_classes(self.task.problem(), int(pert.params["magnitude"]), placer)
+            env = self._distractor_env(task_id, classes)
+            self._distractors = distractors.distractor_names(classes)
+            pert.record({"objects": list(classes)})
+        else:
+            env, self._distractors = self._libero_env(task_id), []
+        self._current = env
+        _make_current(env)
         saved = np.random.get_state()
         try:
             np.random.seed(int(stream(seed, LIBERO_STREAM).generate_state(1)[0]))
             _restore_grippers(env.env)
             raw = env.reset()
             if k is not None:
-                raw = env.set_init_state(self.task.init_states[k])
-            pert = self._perturb(task_id, env.env, perturbation, seed)
+                raw = env.set_init_state(self._full_state(env.env, self.task.init_states[k]))
+            self._perturb(task_id, env.env, pert)
+            if placer is not None:
+                objects = self.task.objects()
+                fixtures = self.task.movable()[len(objects):]
+                pert.record({"positions": distractors.place(env.env, objects, fixtures, self._distractors, placer)})
             raw = self._settle(env)
         finally:
             np.random.set_state(saved)
@@ -287,19 +328,49 @@ class LiberoEnv(gym.Env):
             info["perturbation"] = pert.info(self.info_mode)
         return self._observation(raw), info
 
-    def _perturb(self, task_id: int, e: Any, perturbation: Any, seed: int) -> EpisodePerturbation:
-        """Restore the task's model to its nominal values, then apply the episode's
-        perturbation (before the wait steps, so the scene settles under it)."""
-        pert = self._perturbed = EpisodePerturbation.draw(perturbation, seed, n_joints=7)
-        edits = self._edits.get(task_id)
-        if edits is None and perturbation is not None:
-            edits = self._edits[task_id] = _model_edits(e)
+    def _full_state(self, e: Any, state: np.ndarray) -> np.ndarray:
+        """A stored init state ``[time, qpos, qvel]`` of the task, as a state of ``e``'s
+        model: the same, or, in a scene rebuilt with distractors, the task's joints set
+        from it (they keep their order) and the distractors' left where the sampler put them."""
+        if not self._distractors:
+            return state
+        import mujoco
+
+        m = e.sim.model._model
+        sizes = {int(mujoco.mjtJoint.mjJNT_FREE): (7, 6), int(mujoco.mjtJoint.mjJNT_BALL): (4, 3)}
+        qpos, qvel = [], []
+        for j in range(m.njnt):
+            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "").startswith(distractors.PREFIX):
+                continue
+            nq, nv = sizes.get(int(m.jnt_type[j]), (1, 1))
+            qpos.extend(range(m.jnt_qposadr[j], m.jnt_qposadr[j] + nq))
+            qvel.extend(range(m.jnt_dofadr[j], m.jnt_dofadr[j] + nv))
+        if 1 + len(qpos) + len(qvel) != state.shape[0]:
+            raise RuntimeError(f"the scene with distractors has {len(qpos)} + {len(qvel)} task joint values, the "
+                               f"stored state {state.shape[0] - 1}")
+        full = np.concatenate([[e.sim.data.time], e.sim.data.qpos, e.sim.data.qvel])
+        full[0] = state[0]
+        full[1 + np.asarray(qpos)] = state[1:1 + len(qpos)]
+        full[1 + m.nq + np.asarray(qvel)] = state[1 + len(qpos):]
+        return full
+
+    def _perturb(self, task_id: int, e: Any, pert: EpisodePerturbation) -> None:
+        """Restore the episode's model to its nominal values, then apply the episode's
+        perturbation ``pert`` (before the wait steps, so the scene settles under it)."""
+        self._perturbed = pert
+        if self._distractors:
+            edits = self._distracted[2]
+        else:
+            edits = self._edits.get(task_id)
+            if edits is None and pert.dim is not None:
+                edits = self._edits[task_id] = _model_edits(e)
         if edits is not None:
+            edits.rebase_bodies()   # this reset's sampler placed the fixtures: that is their nominal pose
             edits.restore()
             pert.record(edits.apply(pert.params))
         if pert.dim == "robot":
             self._perturb_robot(e, pert)
-        if pert.dim == "layout":   # the fixtures moved by the edits above, the objects here
+        if "shift" in pert.params:   # layout: the fixtures moved by the edits above, the objects here
             for name in self.task.movable():
                 try:
                     qa, _ = free_joint(e, name)
@@ -308,7 +379,6 @@ class LiberoEnv(gym.Env):
                 e.sim.data.qpos[qa:qa + 2] += np.asarray(pert.params["shift"])
         self._instruction = pert.instruction(self.task.language) if pert.dim == "language" else None
         e.sim.forward()
-        return pert
 
     def _perturb_robot(self, e: Any, pert: EpisodePerturbation) -> None:
         """The arm's joints offset by the drawn radius along the drawn direction (the other
@@ -345,13 +415,15 @@ class LiberoEnv(gym.Env):
             raise ValueError(f"a {self.config.suite} task {task_id} state has {expected} values "
                              f"([time, qpos, qvel]), got {state.shape[0]}")
         self.task, self.init_state, self._steps, self.settle_steps = self.tasks[task_id], -1, 0, 0
-        env = self._libero_env(task_id)
+        env = self._current = self._libero_env(task_id)
+        self._distractors = []
+        _make_current(env)
         saved = np.random.get_state()
         try:
             np.random.seed(0)
             _restore_grippers(env.env)
             env.reset()
-            self._perturb(task_id, env.env, None, 0)   # a replay runs the clean scene
+            self._perturb(task_id, env.env, EpisodePerturbation.none())   # a replay runs the clean scene
             raw = env.set_init_state(state)
         finally:
             np.random.set_state(saved)
@@ -359,7 +431,9 @@ class LiberoEnv(gym.Env):
 
     def step(self, action: Any):
         act = validate_box_action(action, self.action_space)
-        raw, _, _, _ = self._libero_env(self.task.task_id).step(act)
+        env = self._episode_env()
+        _make_current(env)
+        raw, _, _, _ = env.step(act)
         self._steps += 1
         info = self._info()
         return self._observation(raw), float(info["success"]), bool(info["success"]), False, info
@@ -368,12 +442,17 @@ class LiberoEnv(gym.Env):
         if self.render_mode is None:
             return None
         h, w = self.config.image_size
+        _make_current(self._episode_env())
         return self.sim_env.sim.render(camera_name=CAMERAS["front_rgb"], height=h, width=w)[::-1, ::-1].copy()
 
     def close(self) -> None:
         for env in self._envs.values():
             env.close()
-        self._envs = {}
+        if self._distracted is not None:
+            self._distracted[1].close()
+        if self._problems is not None:
+            self._problems.cleanup()
+        self._envs, self._distracted, self._current, self._problems = {}, None, None, None
 
     # ------------------------------------------------------ privileged state
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -405,18 +484,44 @@ class LiberoEnv(gym.Env):
         env = self._envs.pop(task_id, None)
         if env is None:
             while len(self._envs) >= self.config.max_task_envs:   # close the least recently used
-                self._envs.pop(next(iter(self._envs))).close()
-            lib = libero_modules()
-            h, w = self.config.image_size
-            rgb = bool(self.cameras)
-            spec = suite_spec(self.config.suite)
-            env = lib.OffScreenRenderEnv(
-                bddl_file_name=self.tasks[task_id].bddl_file, hard_reset=False, ignore_done=True,
-                horizon=spec.max_steps + WAIT_STEPS + 1000, use_camera_obs=rgb,
-                has_offscreen_renderer=rgb or self.render_mode is not None,
-                camera_names=list(CAMERAS.values()), camera_heights=h, camera_widths=w)
+                old = self._envs.pop(next(iter(self._envs)))
+                if old is self._current:
+                    self._current = None
+                old.close()
+            env = self._build(self.tasks[task_id].bddl_file)
         self._envs[task_id] = env   # last = most recently used
         return env
+
+    def _distractor_env(self, task_id: int, classes: tuple[str, ...]):
+        """The task's scene rebuilt with one object of each of ``classes`` (kept until the
+        next episode asks for another set; about 4 s to build)."""
+        key = (task_id, classes)
+        if self._distracted is not None and self._distracted[0] == key:
+            return self._distracted[1]
+        if self._distracted is not None:
+            if self._distracted[1] is self._current:
+                self._current = None
+            self._distracted[1].close()
+            self._distracted = None
+        if self._problems is None:   # the rebuilt problems' BDDL files, removed with the env
+            import tempfile
+
+            self._problems = tempfile.TemporaryDirectory(prefix="tfp-distractors-")
+        task = self.tasks[task_id]
+        env = self._build(distractors.write_problem(task.bddl_file, task.problem(), classes, self._problems.name))
+        self._distracted = (key, env, _model_edits(env.env))
+        return env
+
+    def _build(self, bddl_file: str):
+        lib = libero_modules()
+        h, w = self.config.image_size
+        rgb = bool(self.cameras)
+        spec = suite_spec(self.config.suite)
+        return lib.OffScreenRenderEnv(
+            bddl_file_name=bddl_file, hard_reset=False, ignore_done=True,
+            horizon=spec.max_steps + WAIT_STEPS + 1000, use_camera_obs=rgb,
+            has_offscreen_renderer=rgb or self.render_mode is not None,
+            camera_names=list(CAMERAS.values()), camera_heights=h, camera_widths=w)
 
     def _settle(self, env) -> dict[str, Any]:
         """The wait steps after an init state is set, and the two fixes for MuJoCo >= 3.4
@@ -454,7 +559,7 @@ class LiberoEnv(gym.Env):
         """Each object's and fixture's linear speed (m/s)."""
         e = self.sim_env
         return {n: float(np.linalg.norm(e.sim.data.get_body_xvelp(e.sim.model.body_id2name(e.obj_body_id[n]))))
-                for n in self.task.movable()}
+                for n in self.task.movable() + self._distractors}
 
     def _observation(self, raw: dict[str, Any]) -> dict[str, Any]:
         proprio = np.concatenate([raw["robot0_eef_pos"], _quat_xyzw_to_axis_angle(raw["robot0_eef_quat"]),

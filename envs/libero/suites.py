@@ -100,6 +100,10 @@ class LiberoTask:
         """The parsed BDDL problem (objects, fixtures, regions, initial and goal relations)."""
         return _parsed(self.bddl_file)
 
+    def objects(self) -> list[str]:
+        """The task's object names (BDDL ``:objects``), fixtures left out."""
+        return [n for names in self.problem()["objects"].values() for n in names]
+
     def movable(self) -> list[str]:
         """The task's object names (BDDL ``:objects``), then its fixtures but the
         workspace itself (the table or floor the scene stands on)."""

@@ -4,7 +4,7 @@ perturbs every episode; ``reset(options={"perturbation": ...})`` one. See ``spec
 the dimensions and their magnitudes."""
 
 from .episode import EpisodePerturbation
-from .spec import DIMENSIONS, IMAGE_DIMENSIONS, LEVELS, Perturbation, draw, parse_perturbation
+from .spec import DIMENSIONS, IMAGE_DIMENSIONS, LAYOUT_KINDS, LEVELS, Perturbation, draw, parse_perturbation
 
-__all__ = ["DIMENSIONS", "IMAGE_DIMENSIONS", "LEVELS", "EpisodePerturbation", "Perturbation", "draw",
+__all__ = ["DIMENSIONS", "IMAGE_DIMENSIONS", "LAYOUT_KINDS", "LEVELS", "EpisodePerturbation", "Perturbation", "draw",
            "parse_perturbation"]

@@ -31,13 +31,15 @@ class EpisodePerturbation:
         return cls(None, {})
 
     @classmethod
-    def draw(cls, perturbation: Perturbation | None, seed: int | None, n_joints: int = 0) -> EpisodePerturbation:
+    def draw(cls, perturbation: Perturbation | None, seed: int | None, n_joints: int = 0,
+             layout_kinds: tuple[str, ...] = ("shift",)) -> EpisodePerturbation:
         """The episode's parameters, drawn from seed ``seed``'s perturbation stream (a
-        fresh entropy seed when ``seed`` is None, as Gymnasium does)."""
+        fresh entropy seed when ``seed`` is None, as Gymnasium does); ``layout_kinds``:
+        the layout kinds the env applies (``spec.LAYOUT_KINDS``)."""
         if perturbation is None:
             return cls.none()
         rng = perturbation.rng(seed) if seed is not None else np.random.default_rng()
-        return cls(perturbation, draw(perturbation, rng, n_joints=n_joints))
+        return cls(perturbation, draw(perturbation, rng, n_joints=n_joints, layout_kinds=layout_kinds))
 
     @property
     def dim(self) -> str | None:

@@ -70,6 +70,11 @@ class ModelEdits:
                          "head_ambient": model.vis.headlight.ambient.copy(),
                          "body_pos": model.body_pos[self.bodies].copy()}
 
+    def rebase_bodies(self) -> None:
+        """Take the shifted bodies' current ``body_pos`` as their nominal one (for scenes
+        whose reset places them afresh, as LIBERO's sampler jitters its fixtures)."""
+        self._nominal["body_pos"] = self.model.body_pos[self.bodies].copy()
+
     def restore(self) -> None:
         """Every edited field back to its value when the model was built."""
         m, n = self.model, self._nominal
@@ -118,6 +123,6 @@ class ModelEdits:
                 m.mat_rgba[mat, :3] = rgb
                 colours.append(rgb.round(4).tolist())
             return {"colours": colours}
-        if dim == "layout" and self.bodies:
+        if dim == "layout" and self.bodies and "shift" in params:
             m.body_pos[self.bodies, :2] += np.asarray(params["shift"])
         return {}

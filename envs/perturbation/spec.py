@@ -14,7 +14,7 @@ distance), each level's band starting where the one below ends, so the recorded
 | light | relative change of every light's brightness in (0.1(L-1), 0.1L] | darker or brighter, the key light tilted up to 6L deg |
 | background | RGB distance (0-1 per channel) of the table's and floor's new colours in (0.1(L-1), 0.1L] | the colour direction |
 | noise | corruption strength of the static camera's image (see ``noise.py``) | the corruption: gaussian noise, gaussian, motion, zoom or glass blur, or fog |
-| layout | shift of the task's whole layout, metres in (0.01(L-1), 0.01L] | its direction |
+| layout | shift of the task's whole layout, metres in (0.01(L-1), 0.01L]; or, where the scene can be rebuilt (LIBERO), L distractor objects | its direction; the kind (shift or distractors, even odds where both apply) |
 
 Every draw comes from the episode's own stream (``PERTURB_STREAM``), independent of the
 env's, the expert's and the executor's: the same seed gives the same parameters.
@@ -31,6 +31,9 @@ from tfp_bench.protocol import PERTURB_STREAM
 
 DIMENSIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "background", "noise", "layout")
 LEVELS: tuple[int, ...] = (1, 2, 3, 4, 5)
+#: the kinds of the layout dimension: the whole layout shifted, or distractor objects
+#: added (only where an env can rebuild its scene, LIBERO's)
+LAYOUT_KINDS: tuple[str, ...] = ("shift", "distractors")
 #: the dimensions that change what a camera sees (state-track agents are blind to them)
 IMAGE_DIMENSIONS: frozenset[str] = frozenset({"camera", "light", "background", "noise"})
 #: LIBERO-plus's five ImageNet-C corruptions of the static camera (motion, gaussian, zoom
@@ -106,9 +109,12 @@ def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-12)
 
 
-def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0) -> dict[str, Any]:
+def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0,
+         layout_kinds: tuple[str, ...] = ("shift",)) -> dict[str, Any]:
     """The physical parameters of one episode (JSON-ready), ``dim``, ``level`` and
-    ``magnitude`` first. ``n_joints``: the arm's joint count (robot).
+    ``magnitude`` first. ``n_joints``: the arm's joint count (robot). ``layout_kinds``:
+    the layout kinds the env can apply (``LAYOUT_KINDS``); with more than one, the kind
+    is drawn after the shift (so the shift of an env with one kind is the same draw).
 
     Example:
         >>> rng = Perturbation("light", 2).rng(7)
@@ -146,5 +152,14 @@ def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0) -> dict[s
     elif p.dim == "layout":
         s = _band(rng, L, 0.01)
         a = float(rng.uniform(0.0, 2 * np.pi))
-        out.update(magnitude=s, unit="m (layout shift)", shift=[float(s * np.cos(a)), float(s * np.sin(a))])
+        bad = [k for k in layout_kinds if k not in LAYOUT_KINDS]
+        if not layout_kinds or bad:
+            raise ValueError(f"layout kinds must be a non-empty subset of {LAYOUT_KINDS}, got {layout_kinds!r}")
+        kind = layout_kinds[int(rng.integers(len(layout_kinds)))] if len(layout_kinds) > 1 else layout_kinds[0]
+        if kind == "distractors":
+            out.update(magnitude=L, unit="distractor objects", kind=kind, distractor_seed=int(rng.integers(2**31)))
+        else:
+            out.update(magnitude=s, unit="m (layout shift)", shift=[float(s * np.cos(a)), float(s * np.sin(a))])
+            if len(layout_kinds) > 1:
+                out["kind"] = kind
     return out
