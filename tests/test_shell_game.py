@@ -318,21 +318,27 @@ def test_perturbations_camera_language_and_noise_apply_and_a_clean_reset_undoes_
         assert np.array_equal(o["proprio"], c["proprio"])
     o, info = env.reset(seed=seed, options={"perturbation": None})
     assert "perturbation" not in info and all(np.array_equal(np.asarray(o[k]), np.asarray(c[k])) for k in c)
-    with pytest.raises(ValueError, match="background perturbation is not available on ShellGameTouch"):
-        env.reset(seed=seed, options={"perturbation": "background:1"})
     env.close()
 
 
-@pytest.mark.parametrize("rebuild", [True, False])
-def test_the_light_perturbation_shades_both_cameras_and_a_clean_reset_restores_it(rebuild):
+@pytest.mark.parametrize("dim, rebuild", [("light", True), ("light", False), ("background", False)])
+def test_light_and_background_change_both_cameras_and_a_clean_reset_restores_them(dim, rebuild):
+    """Both are built with the scene (lights; the table's and ground's textures, tinted),
+    so a change rebuilds it, also with ``rebuild_on_reset=False``."""
     seed = 1_000_003
     env = gym.make("TFP/ShellGameTouch-v0", obs_mode="rgb", rebuild_on_reset=rebuild)
     c, _ = env.reset(seed=seed)
     brightness = []
     for level in (1, 5):
-        o, info = env.reset(seed=seed, options={"perturbation": f"light:{level}"})
+        o, info = env.reset(seed=seed, options={"perturbation": f"{dim}:{level}"})
         p = info["perturbation"]
-        assert p["dim"] == "light" and abs(p["ambient"] - 0.3 * p["scale"]) < 1e-6
+        assert p["dim"] == dim
+        if dim == "light":
+            assert abs(p["ambient"] - 0.3 * p["scale"]) < 1e-6
+        else:   # each tint is a colour at the drawn RGB distance from white
+            assert len(p["colours"]) == 2
+            for tint in p["colours"]:
+                assert abs(np.linalg.norm(1.0 - np.asarray(tint)) - p["magnitude"]) < 1e-5
         for cam in ("base_rgb", "hand_rgb"):   # a light reaches every camera
             assert not np.array_equal(o[cam], c[cam]), (level, cam)
         np.testing.assert_array_equal(o["proprio"], c["proprio"])

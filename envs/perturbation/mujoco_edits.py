@@ -10,28 +10,13 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from .spec import recolour
+
 
 def _axis_quat(axis: np.ndarray, angle: float) -> np.ndarray:
     q = np.zeros(4)
     mujoco.mju_axisAngle2Quat(q, np.asarray(axis, np.float64), float(angle))
     return q
-
-
-def recolour(rgb: np.ndarray, distance: float, direction: np.ndarray) -> np.ndarray:
-    """(3,) colour at exactly ``distance`` from ``rgb`` (channels in [0, 1]) along
-    ``direction``, each channel's step reversed where it would leave [0, 1] (exact for
-    distances up to 0.5).
-
-    Example:
-        >>> c = recolour(np.array([0.9, 0.5, 0.1]), 0.3, np.array([1.0, 0.0, -1.0]) / np.sqrt(2))
-        >>> round(float(np.linalg.norm(c - [0.9, 0.5, 0.1])), 3), bool(((c >= 0) & (c <= 1)).all())
-        (0.3, True)
-    """
-    step = distance * np.asarray(direction, np.float64)
-    out = rgb + step
-    flip = (out < 0) | (out > 1)
-    out[flip] = rgb[flip] - step[flip]
-    return np.clip(out, 0.0, 1.0)
 
 
 class ModelEdits:

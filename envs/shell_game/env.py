@@ -29,6 +29,7 @@ from gymnasium import spaces
 
 from ..inputs import check_options, check_seed, is_int
 from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
+from ..perturbation.spec import recolour
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
@@ -251,6 +252,14 @@ class ShellGameTouchEnv(gym.Env):
         if light is not None:
             ambient, key, _ = self.task.lighting()
             pert.record({"ambient": round(ambient, 6), "key_light_direction": key.round(6).tolist()})
+        background = None
+        if pert.dim == "background":   # the table's and the ground's textures tinted: a colour that far from white
+            background = tuple(tuple(float(c) for c in recolour(np.ones(3), pert.params["magnitude"], d).round(6))
+                               for d in pert.params["directions"])
+            pert.record({"colours": [list(t) for t in background]})
+        if background != self.task.background:   # textures are taken at build time: a change rebuilds the scene
+            self.task.background = background
+            task_options["reconfigure"] = True
         raw, info = self.task.reset(seed=int(seed), options=task_options)
         if self._pose_camera(pert):   # ManiSkill's reset puts the sensors back; the first frame again, orbited
             raw = self.task.get_obs()
@@ -387,13 +396,14 @@ class ShellGameTouchEnv(gym.Env):
         return info
 
 
-#: the dimensions ShellGameTouch takes. ``light`` scales the ambient and both directional
-#: lights and tilts the key light (``ShellGameTouchTask._load_lighting``; the minimal
-#: shader the cameras use shades with them); ``robot`` offsets the Panda's start joints,
-#: ``layout`` moves the three mugs and the ball together (the task's episode options
-#: ``arm_offset`` and ``layout_shift``). Not ``background``: the table's and ground's
-#: materials are textured, and SAPIEN 3.0's run-time colour edits of them change no pixel
-PERTURBATIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "noise", "layout")
+#: the dimensions ShellGameTouch takes: all seven. ``light`` scales the ambient and both
+#: directional lights and tilts the key light (``ShellGameTouchTask._load_lighting``; the
+#: minimal shader the cameras use shades with them); ``background`` multiplies the table's
+#: and the ground's textures by a colour at the drawn RGB distance from white
+#: (``task.tint_textures``, at scene build: SAPIEN 3.0 ignores a run-time texture or
+#: colour edit); ``robot`` offsets the Panda's start joints, ``layout`` moves the three
+#: mugs and the ball together (the task's episode options ``arm_offset`` and ``layout_shift``)
+PERTURBATIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "background", "noise", "layout")
 ARM_JOINTS = 7
 #: the robot dimension keeps the TCP this high above the table at the start (m), above
 #: the lifted mugs' table positions and the ball

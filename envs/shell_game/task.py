@@ -75,6 +75,32 @@ def tilted(direction: tuple[float, ...], tilt_deg: float, azimuth_deg: float) ->
     return np.cos(t) * d + np.sin(t) * (np.cos(a) * e1 + np.sin(a) * e2)
 
 
+def tint_textures(actor: Any, tint: tuple[float, float, float]) -> int:
+    """Multiply the colour texture of every visual part of ``actor`` by ``tint`` (RGB in
+    [0, 1]): a new texture from the old one's pixels, set on the material (SAPIEN draws a
+    textured part with its texture, not its ``base_color``, and takes a material's new
+    texture only before the scene's first render, so this runs at build time). Untextured
+    parts get ``base_color`` times ``tint``. Returns how many parts were tinted."""
+    scale = np.asarray([*tint, 1.0], np.float32)
+    n = 0
+    for entity in actor._objs:
+        for comp in entity.components:
+            if not isinstance(comp, sapien.render.RenderBodyComponent):
+                continue
+            for shape in comp.render_shapes:
+                for part in (shape.parts if hasattr(shape, "parts") else [shape]):
+                    mat, tex = part.material, part.material.base_color_texture
+                    if tex is None:
+                        mat.base_color = (np.asarray(mat.base_color, np.float32) * scale).tolist()
+                    else:
+                        pixels = tex.download()
+                        out = np.clip(pixels.astype(np.float32) * scale[:pixels.shape[-1]] + 0.5, 0, 255)
+                        mat.base_color_texture = sapien.render.RenderTexture2D(
+                            out.astype(pixels.dtype), tex.format, tex.mipmap_levels, srgb=tex.is_srgb)
+                    n += 1
+    return n
+
+
 @register_env(MANISKILL_ID, max_episode_steps=MAX_EPISODE_STEPS)
 class ShellGameTouchTask(BaseEnv):
     """The batched ManiSkill task; its defaults and its ``success`` and ``fail`` are in the
@@ -141,6 +167,10 @@ class ShellGameTouchTask(BaseEnv):
     #: ``(scale, tilt_deg, tilt_azimuth_deg)`` of the light perturbation the next scene
     #: build uses (None: nominal); ``env.py`` sets it and asks for a rebuild when it changes
     light: tuple[float, float, float] | None = None
+    #: RGB tints (each channel in [0, 1]) of the table's and the ground's textures the next
+    #: scene build uses (the background perturbation; None: nominal); ``env.py`` sets it and
+    #: asks for a rebuild when it changes (SAPIEN takes a new texture only at build time)
+    background: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     KEY_LIGHT = (1.0, 1.0, -1.0)   # ManiSkill's default lighting: this key light, one from above, ambient 0.3
 
     def lighting(self) -> tuple[float, np.ndarray, float]:
@@ -165,6 +195,9 @@ class ShellGameTouchTask(BaseEnv):
     def _load_scene(self, options: dict) -> None:
         self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
         self.table_scene.build()
+        if self.background is not None:
+            for actor, tint in zip((self.table_scene.table, self.table_scene.ground), self.background):
+                tint_textures(actor, tint)
         self.mugs = []
         for side in ("left", "centre", "right"):
             builder = mug.mug_builder(self.scene, f"mug_{side}")
