@@ -3,11 +3,11 @@ extra objects from LIBERO's own object set, and where they go in an episode.
 
 LIBERO-plus adds 1-5 objects from a set of 868 new ones that only its authors' hub
 serves; here they come from the objects LIBERO ships (``DISTRACTOR_POOL``: its grocery
-items and mugs), never a category the task already has. The scene is rebuilt with them
-(LIBERO builds a scene from its BDDL file), so the stored init states still apply to
-the task's own objects (their joints come first, in the same order), and the
-distractors are then set on the workspace between the task's objects, clear of
-everything, from the episode's perturbation stream.
+items and mugs), never a category the task already has, one set of categories per task
+and count (``category_rng``). The scene is rebuilt with them (LIBERO builds a scene from
+its BDDL file); the stored init states still apply to the task's own objects (their
+joints keep their order), and the distractors are then set on the workspace between the
+task's objects, clear of everything, from the episode's perturbation stream.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from collections import Counter
 from typing import Any
 
 import numpy as np
+
+from tfp_bench.protocol import PERTURB_STREAM
 
 from .geometry import body_aabb
 
@@ -40,6 +42,15 @@ TRIES = 400
 def distractor_names(classes: tuple[str, ...]) -> list[str]:
     """The object names of the distractors ``classes`` in the rebuilt problem."""
     return [f"{PREFIX}_{i}_{c}" for i, c in enumerate(classes)]
+
+
+def category_rng(suite: str, task_id: int, count: int) -> np.random.Generator:
+    """The stream that picks a task's distractor categories: one set per (suite, task,
+    count), so an evaluation rebuilds a task's scene once per level, not per episode
+    (LIBERO-plus, too, fixes its added objects per task variant); where they stand is
+    drawn per episode."""
+    suite_index = int.from_bytes(suite.encode()[:8].ljust(8, b"\0"), "little")
+    return np.random.default_rng(np.random.SeedSequence([PERTURB_STREAM, suite_index, int(task_id), int(count)]))
 
 
 def choose_classes(problem: dict[str, Any], count: int, rng: np.random.Generator) -> tuple[str, ...]:
@@ -103,8 +114,17 @@ def write_problem(bddl_file: str, problem: dict[str, Any], classes: tuple[str, .
     return path
 
 
-def _overlap(lo: np.ndarray, hi: np.ndarray, boxes: list[tuple[np.ndarray, np.ndarray]]) -> bool:
-    return any(bool((lo < b_hi + CLEARANCE).all() and (hi > b_lo - CLEARANCE).all()) for b_lo, b_hi in boxes)
+def _overlap(lo: np.ndarray, hi: np.ndarray, boxes: list[tuple[np.ndarray, np.ndarray]], dims: int) -> bool:
+    """Whether box (lo, hi) comes within ``CLEARANCE`` of any of ``boxes`` in the first
+    ``dims`` coordinates (2: footprints, so nothing dropped or settling lands on it)."""
+    return any(bool((lo[:dims] < b_hi[:dims] + CLEARANCE).all() and (hi[:dims] > b_lo[:dims] - CLEARANCE).all())
+               for b_lo, b_hi in boxes)
+
+
+def _gap(lo: np.ndarray, hi: np.ndarray, boxes: list[tuple[np.ndarray, np.ndarray]], dims: int) -> float:
+    """The smallest separation of box (lo, hi) from ``boxes`` (negative: overlap)."""
+    return min((float(np.max(np.maximum(b_lo[:dims] - hi[:dims], lo[:dims] - b_hi[:dims]))) for b_lo, b_hi in boxes),
+               default=np.inf)
 
 
 def robot_boxes(e: Any) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -127,13 +147,15 @@ def place(e: Any, objects: list[str], fixtures: list[str], names: list[str],
           rng: np.random.Generator) -> list[list[float]]:
     """Set each distractor ``names`` on the workspace at a point drawn uniformly over the
     footprint of the task's ``objects`` widened by ``MARGIN``, the first of ``TRIES``
-    draws whose box keeps ``CLEARANCE`` from every object and fixture of the task, earlier
-    distractor and the arm (the most clear draw when none does); height and orientation
-    stay the sampler's. Returns the (x, y) of each, rounded for ``info``."""
+    draws whose footprint keeps ``CLEARANCE`` from the footprint of every object and
+    fixture of the task and earlier distractor, and whose box keeps it from the arm (the
+    most clear draw when none does); height and orientation stay the sampler's. Returns
+    the (x, y) of each, rounded for ``info``."""
     from .geometry import free_joint
 
     own = [body_aabb(e, n) for n in objects]
-    boxes = own + [body_aabb(e, n) for n in fixtures] + robot_boxes(e)
+    boxes = own + [body_aabb(e, n) for n in fixtures]
+    arm = robot_boxes(e)
     foot = np.array([b[0][:2] for b in own] + [b[1][:2] for b in own])
     lo, hi = foot.min(0) - MARGIN, foot.max(0) + MARGIN
     placed = []
@@ -145,10 +167,10 @@ def place(e: Any, objects: list[str], fixtures: list[str], names: list[str],
         for _ in range(TRIES):
             xy = rng.uniform(lo, hi)
             d = np.r_[xy - at, 0.0]
-            if not _overlap(b_lo + d, b_hi + d, boxes):
+            if not _overlap(b_lo + d, b_hi + d, boxes, 2) and not _overlap(b_lo + d, b_hi + d, arm, 3):
                 best = xy
                 break
-            gap = min(float(np.max(np.maximum(bl - (b_hi + d), (b_lo + d) - bh))) for bl, bh in boxes)
+            gap = min(_gap(b_lo + d, b_hi + d, boxes, 2), _gap(b_lo + d, b_hi + d, arm, 3))
             if gap > best_gap:
                 best, best_gap = xy, gap
         d = np.r_[best - at, 0.0]

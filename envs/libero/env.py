@@ -300,7 +300,9 @@ class LiberoEnv(gym.Env):
         placer = None
         if pert.params.get("kind") == "distractors":
             placer = np.random.default_rng(pert.params["distractor_seed"])
-            classes = distractors.choose_classes(self.task.problem(), int(pert.params["magnitude"]), placer)
+            count = int(pert.params["magnitude"])
+            classes = distractors.choose_classes(self.task.problem(), count,
+                                                 distractors.category_rng(self.config.suite, task_id, count))
             env = self._distractor_env(task_id, classes)
             self._distractors = distractors.distractor_names(classes)
             pert.record({"objects": list(classes)})
