@@ -35,6 +35,10 @@ PREFIX = "tfp_distractor"
 CLEARANCE = 0.015
 #: how far (m) beyond the task objects' footprint a distractor may stand
 MARGIN = 0.06
+#: how far (m) the sampler's region reaches beyond the task's regions: wide, so LIBERO's
+#: sampler (which keeps objects apart and gives up after 5,000 tries) always finds room
+#: for five distractors beside a crowded layout; :func:`place` then moves them
+SAMPLER_MARGIN = 0.3
 #: candidate placements tried per distractor
 TRIES = 400
 
@@ -83,15 +87,16 @@ def _insert(text: str, key: str, lines: list[str]) -> str:
 def with_distractors(text: str, problem: dict[str, Any], classes: tuple[str, ...]) -> str:
     """The BDDL problem ``text`` with one object of each of ``classes`` added, each
     placed by LIBERO's sampler in a region spanning every sampled region of the
-    workspace the task's objects stand on (the position is overwritten per episode, see
-    :func:`place`; the sampler gives the height and upright pose)."""
+    workspace the task's objects stand on, widened by ``SAMPLER_MARGIN`` (the position is
+    overwritten per episode, see :func:`place`; the sampler gives the height and upright
+    pose)."""
     ranges = [(r["target"], np.asarray(r["ranges"], np.float64)) for r in problem["regions"].values()
               if r.get("ranges") and r.get("target") in {n for names in problem["fixtures"].values() for n in names}]
     if not ranges:
         raise ValueError("the BDDL problem has no region on a fixture to place distractors on")
     target = Counter(t for t, _ in ranges).most_common(1)[0][0]
     box = np.concatenate([r for t, r in ranges if t == target])
-    lo, hi = box[:, :2].min(0) - 0.05, box[:, 2:].max(0) + 0.05
+    lo, hi = box[:, :2].min(0) - SAMPLER_MARGIN, box[:, 2:].max(0) + SAMPLER_MARGIN
     region = f"{PREFIX}_region"
     out = _insert(text, "regions", [f"({region}", f"    (:target {target})",
                                      f"    (:ranges (({lo[0]:.4f} {lo[1]:.4f} {hi[0]:.4f} {hi[1]:.4f})))", ")"])
