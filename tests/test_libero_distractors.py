@@ -72,11 +72,11 @@ def test_distractors_join_the_stored_scene_without_moving_it_and_a_clean_reset_r
     again, info2 = env.reset(seed=seed, options={"perturbation": f"layout:{level}"})
     assert info2["perturbation"] == p and np.array_equal(again["front_rgb"], obs["front_rgb"])
     # another seed of the task at this level: the same categories (the scene kept), elsewhere
-    built = env.unwrapped._distracted[1]
+    built = env.unwrapped._distracted.env
     other = _seed_of("distractors", level, start=seed + 1)
     _, info4 = env.reset(seed=other, options={"perturbation": f"layout:{level}", "init_state": 0})
     assert info4["perturbation"]["objects"] == p["objects"] and info4["perturbation"]["positions"] != p["positions"]
-    assert env.unwrapped._distracted[1] is built
+    assert env.unwrapped._distracted.env is built
     back, info3 = env.reset(seed=seed)
     assert "perturbation" not in info3
     for key in clean:

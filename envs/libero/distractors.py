@@ -21,7 +21,7 @@ import numpy as np
 
 from tfp_bench.protocol import PERTURB_STREAM
 
-from .geometry import body_aabb
+from .geometry import body_aabb, free_joint
 
 #: the LIBERO object categories distractors are drawn from: the original LIBERO grocery
 #: items (HOPE) and mugs, small enough to stand between a task's objects
@@ -156,8 +156,6 @@ def place(e: Any, objects: list[str], fixtures: list[str], names: list[str],
     fixture of the task and earlier distractor, and whose box keeps it from the arm (the
     most clear draw when none does); height and orientation stay the sampler's. Returns
     the (x, y) of each, rounded for ``info``."""
-    from .geometry import free_joint
-
     own = [body_aabb(e, n) for n in objects]
     boxes = own + [body_aabb(e, n) for n in fixtures]
     arm = robot_boxes(e)

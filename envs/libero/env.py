@@ -122,6 +122,35 @@ def _restore_grippers(env: Any) -> None:
         robot.gripper.current_action = np.zeros(robot.gripper.dof)
 
 
+@dataclass(frozen=True)
+class _Rebuilt:
+    """A task's scene rebuilt with distractors: its LIBERO env, its model edits, and where
+    the task's own joint values sit in its qpos and qvel (to set a stored init state)."""
+
+    key: tuple[int, tuple[str, ...]]   # (task, distractor categories)
+    env: Any
+    edits: ModelEdits
+    qpos: np.ndarray   # (nq_task,) int
+    qvel: np.ndarray   # (nv_task,) int
+
+
+def _task_joint_indices(e: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos indices, qvel indices) of every joint of ``e``'s model but the distractors',
+    in model order (the order of the task's own model, which its stored states follow)."""
+    import mujoco
+
+    m = e.sim.model._model
+    sizes = {int(mujoco.mjtJoint.mjJNT_FREE): (7, 6), int(mujoco.mjtJoint.mjJNT_BALL): (4, 3)}
+    qpos, qvel = [], []
+    for j in range(m.njnt):
+        if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "").startswith(distractors.PREFIX):
+            continue
+        nq, nv = sizes.get(int(m.jnt_type[j]), (1, 1))
+        qpos.extend(range(m.jnt_qposadr[j], m.jnt_qposadr[j] + nq))
+        qvel.extend(range(m.jnt_dofadr[j], m.jnt_dofadr[j] + nv))
+    return np.asarray(qpos, np.intp), np.asarray(qvel, np.intp)
+
+
 def _make_current(env: Any) -> None:
     """Make ``env``'s offscreen GL context the current one. robosuite makes a context
     current only when it is built, and renders into whichever is current, so with two
@@ -244,8 +273,8 @@ class LiberoEnv(gym.Env):
             obs["instruction"] = entry
         self.observation_space = spaces.Dict(obs)
         self._envs: dict[int, Any] = {}
-        #: the scene rebuilt with distractor objects: ((task, categories), LIBERO env, edits), the last one only
-        self._distracted: tuple[tuple[int, tuple[str, ...]], Any, ModelEdits | None] | None = None
+        #: the scene rebuilt with distractor objects (the last one only)
+        self._distracted: _Rebuilt | None = None
         self._current: Any = None          # the LIBERO env of the episode
         self._problems: Any = None         # a temporary folder for the rebuilt BDDL problems
         self._distractors: list[str] = []  # the episode's distractor object names
@@ -336,24 +365,14 @@ class LiberoEnv(gym.Env):
         from it (they keep their order) and the distractors' left where the sampler put them."""
         if not self._distractors:
             return state
-        import mujoco
-
-        m = e.sim.model._model
-        sizes = {int(mujoco.mjtJoint.mjJNT_FREE): (7, 6), int(mujoco.mjtJoint.mjJNT_BALL): (4, 3)}
-        qpos, qvel = [], []
-        for j in range(m.njnt):
-            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "").startswith(distractors.PREFIX):
-                continue
-            nq, nv = sizes.get(int(m.jnt_type[j]), (1, 1))
-            qpos.extend(range(m.jnt_qposadr[j], m.jnt_qposadr[j] + nq))
-            qvel.extend(range(m.jnt_dofadr[j], m.jnt_dofadr[j] + nv))
+        qpos, qvel = self._distracted.qpos, self._distracted.qvel
         if 1 + len(qpos) + len(qvel) != state.shape[0]:
             raise RuntimeError(f"the scene with distractors has {len(qpos)} + {len(qvel)} task joint values, the "
                                f"stored state {state.shape[0] - 1}")
         full = np.concatenate([[e.sim.data.time], e.sim.data.qpos, e.sim.data.qvel])
         full[0] = state[0]
-        full[1 + np.asarray(qpos)] = state[1:1 + len(qpos)]
-        full[1 + m.nq + np.asarray(qvel)] = state[1 + len(qpos):]
+        full[1 + qpos] = state[1:1 + len(qpos)]
+        full[1 + e.sim.model.nq + qvel] = state[1 + len(qpos):]
         return full
 
     def _perturb(self, task_id: int, e: Any, pert: EpisodePerturbation) -> None:
@@ -361,7 +380,7 @@ class LiberoEnv(gym.Env):
         perturbation ``pert`` (before the wait steps, so the scene settles under it)."""
         self._perturbed = pert
         if self._distractors:
-            edits = self._distracted[2]
+            edits = self._distracted.edits
         else:
             edits = self._edits.get(task_id)
             if edits is None and pert.dim is not None:
@@ -451,7 +470,7 @@ class LiberoEnv(gym.Env):
         for env in self._envs.values():
             env.close()
         if self._distracted is not None:
-            self._distracted[1].close()
+            self._distracted.env.close()
         if self._problems is not None:
             self._problems.cleanup()
         self._envs, self._distracted, self._current, self._problems = {}, None, None, None
@@ -498,12 +517,12 @@ class LiberoEnv(gym.Env):
         """The task's scene rebuilt with one object of each of ``classes`` (kept until the
         next episode asks for another set; about 4 s to build)."""
         key = (task_id, classes)
-        if self._distracted is not None and self._distracted[0] == key:
-            return self._distracted[1]
+        if self._distracted is not None and self._distracted.key == key:
+            return self._distracted.env
         if self._distracted is not None:
-            if self._distracted[1] is self._current:
+            if self._distracted.env is self._current:
                 self._current = None
-            self._distracted[1].close()
+            self._distracted.env.close()
             self._distracted = None
         if self._problems is None:   # the rebuilt problems' BDDL files, removed with the env
             import tempfile
@@ -511,7 +530,7 @@ class LiberoEnv(gym.Env):
             self._problems = tempfile.TemporaryDirectory(prefix="tfp-distractors-")
         task = self.tasks[task_id]
         env = self._build(distractors.write_problem(task.bddl_file, task.problem(), classes, self._problems.name))
-        self._distracted = (key, env, _model_edits(env.env))
+        self._distracted = _Rebuilt(key, env, _model_edits(env.env), *_task_joint_indices(env.env))
         return env
 
     def _build(self, bddl_file: str):
