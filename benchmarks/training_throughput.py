@@ -5,7 +5,11 @@ in one run, interleaved, per thread count.
 
     .venv/bin/python benchmarks/training_throughput.py --steps 60 --repeats 3 --threads 1,2
 
-Target: ours / bare >= 0.9. ``--compile`` also times the bare loop with the decoder under
+Target: ours / bare >= 0.9. Both count the chunks that carry loss; the bare loop's one
+batch is the sampler's first, where every row is valid, while EATB's later batches pad
+the rows of episodes that end inside the K-chunk window. The script also prints that
+padding share (measured by running the sampler alone for the same number of batches) and
+the ratio per computed row, which is what the loop's own overhead costs. ``--compile`` also times the bare loop with the decoder under
 ``torch.compile`` (the C++ backend; its compile time is reported apart).
 """
 
@@ -71,6 +75,19 @@ def bare(dataset: Path, agent: str, steps: int, compile_decoder: bool = False) -
     return int(valid.sum()) * steps / (time.perf_counter() - t), compile_s
 
 
+def padding_share(dataset: Path, agent: str, steps: int) -> float:
+    """Share of the B*K rows EATB computes that are padding, over ``steps`` batches of a
+    sampler seeded like training's (its own generator, so an estimate of the same size)."""
+    cfg = TrainConfig()
+    demos = Demos(dataset, config_for(agent).max_tokens)
+    sampler = EATBSampler(demos, cfg.batch_episodes, cfg.unroll, 1, torch.Generator().manual_seed(cfg.seed))
+    valid = 0
+    for _ in range(steps):
+        valid += int(sampler.batch()[1].sum())
+        sampler.advance(torch.zeros(cfg.batch_episodes, 1))
+    return 1.0 - valid / (steps * cfg.batch_episodes * cfg.unroll)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", default="", help="a collected dataset (default: 20 ObjectSwap-v1 demos, collected)")
@@ -84,7 +101,9 @@ def main() -> None:
     dataset = Path(args.dataset) if args.dataset else collect("TFP/ObjectSwap-v1", 20, tmp / "demos") and tmp / "demos"
     print(f"{args.agent}, dataset {dataset}, {args.steps} steps x {args.repeats} repeats, batch "
           f"{TrainConfig().batch_episodes} episodes x {TrainConfig().unroll} chunks")
-    print("| threads | ours (chunks/s) | bare (chunks/s) | ours / bare |\n|---|---|---|---|")
+    pad = padding_share(dataset, args.agent, args.steps)
+    print("| threads | ours (chunks/s) | bare (chunks/s) | ours / bare | EATB padding | ours / bare per computed row |\n"
+          "|---|---|---|---|---|---|")
     for n in (int(v) for v in args.threads.split(",")):
         torch.set_num_threads(n)
         a, b = [], []
@@ -92,7 +111,7 @@ def main() -> None:
             a.append(ours(dataset, args.agent, args.steps, tmp / f"ck{r}.pt"))
             b.append(bare(dataset, args.agent, args.steps)[0])
         ma, mb = sorted(a)[len(a) // 2], sorted(b)[len(b) // 2]
-        print(f"| {n} | {ma:.0f} | {mb:.0f} | {ma / mb:.2f} |")
+        print(f"| {n} | {ma:.0f} | {mb:.0f} | {ma / mb:.2f} | {pad:.1%} | {ma / mb / (1 - pad):.2f} |")
     if args.compile:
         torch.set_num_threads(1)
         try:
