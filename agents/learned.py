@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from tfp_bench.agent import Agent, AgentContext
-from tfp_bench.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint
+from tfp_bench.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint, recipe, weights_sha256
 from tfp_bench.protocol import SAMPLE_STREAM, stream
 
 from .features import flatten_state, tokenize
@@ -94,14 +94,16 @@ class LearnedAgent(Agent):
         return dict(self._introspection)
 
     def config(self) -> dict[str, Any]:
-        out = {"policy": self.ck["policy_config"], "train": self.ck["train_config"],
-               "dataset_sha256": self.ck["dataset_sha256"]}
+        out = recipe(self.ck)
         if self.noise_scale != 1.0:  # the default stays out, so earlier results keep their hashes
             out["noise_scale"] = self.noise_scale
         return out
 
     def checkpoint_path(self) -> str | None:
         return self._path
+
+    def weights_sha256(self) -> str | None:
+        return str(self.ck.get("weights_sha256") or weights_sha256(self.ck["state_dict"]))
 
 
 @cache

@@ -55,6 +55,7 @@ class RemoteAgent(Agent):
         if meta.get("protocol") != PROTOCOL:
             raise ValueError(f"the server at {self.url} speaks {meta.get('protocol')!r}, this client {PROTOCOL!r}")
         self.served = {k: meta.get(k) for k in ("agent", "config", "checkpoint_sha256")}
+        self._weights = meta.get("weights_sha256")  # absent from servers older than the field
 
     def _ask(self, message: dict[str, Any], what: str, error: type[Exception] = AgentError) -> dict[str, Any]:
         """Send one message and return the server's answer, or raise ``error`` saying why not."""
@@ -94,6 +95,10 @@ class RemoteAgent(Agent):
     def config(self) -> dict[str, Any]:
         """The served agent's identity (so results of two servers never mix)."""
         return {"served": self.served}
+
+    def weights_sha256(self) -> str | None:
+        """The served weights' hash, as the server reports it."""
+        return None if self._weights is None else str(self._weights)
 
     def close(self) -> None:
         self._conn.close()

@@ -256,3 +256,58 @@ def test_the_rgb_track_runs_end_to_end_at_the_track_image_size(tmp_path):
     del ck["policy_config"]["image_encoder"]
     policy = MemoryPolicy.from_checkpoint(ck)
     assert isinstance(policy.encoder.cnns[0][-1], torch.nn.Linear) and policy.encoder.cnns[0][-1].in_features == 512
+
+
+def _as_retrained(src, dst):
+    """A copy of checkpoint ``src`` at ``dst`` whose file differs as a retraining's does
+    (the training log's timings), with the same weights."""
+    from tfp_bench.checkpoint import save_checkpoint
+
+    ck = torch.load(src, weights_only=True)
+    ck["log"][-1]["seconds"] += 1.0
+    return save_checkpoint(dst, ck)
+
+
+def test_an_entry_verifies_from_a_retrained_checkpoint(demos, tmp_path):
+    """Retraining gives the same weights in another file: verify finds it by the weights
+    hash the entry records, or, for an entry without one, by its recipe; a checkpoint of
+    the recipe whose weights differ is named and refused."""
+    import copy
+
+    from tfp_bench.checkpoint import save_checkpoint
+    from tfp_bench.evaluation import EvalConfig, evaluate
+    from tfp_bench.validation import validate_results
+    from tfp_bench.verify import VerificationError, verify
+
+    cfg = TrainConfig(steps=2, batch_episodes=1, unroll=2)
+    a = train(demos, "tfp", tmp_path / "a.pt", cfg, policy_overrides=TINY)
+    doc = evaluate(EvalConfig(env_id="TFP/ObjectSwap-v0", agent="tfp", track="state", episodes=1,
+                              executor=ExecutorConfig(), agent_options={"checkpoint": str(a)}), tmp_path / "run")
+    assert doc["agent"]["weights_sha256"] == load_checkpoint(a)["weights_sha256"]
+    assert validate_results(doc, min_episodes=1) == []
+    bad = copy.deepcopy(doc)
+    bad["agent"]["weights_sha256"] = "a1b2"
+    assert validate_results(bad, min_episodes=1) == ["agent.weights_sha256: expected 64 hex digits, got 'a1b2'"]
+    b = train(demos, "tfp", tmp_path / "b.pt", cfg, policy_overrides=TINY)
+    re = _as_retrained(b, tmp_path / "re" / "b.pt")
+    assert file_sha256(re) != doc["agent"]["checkpoint_sha256"]
+    seeds = [doc["episodes"][0]["seed"]]
+
+    r = verify(doc, seeds, [tmp_path / "re"])
+    assert r.ok and r.found_by == "weights" and r.checkpoint == str(re)
+    assert verify(doc, seeds, [tmp_path / "re", a]).found_by == "file"  # the recorded file comes first
+    older = copy.deepcopy(doc)
+    del older["agent"]["weights_sha256"]  # an entry written before the field
+    r = verify(older, seeds, [tmp_path / "re"])
+    assert r.ok and r.found_by == "recipe"
+
+    other = train(demos, "tfp", tmp_path / "other" / "c.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2, seed=1),
+                  policy_overrides=TINY)
+    with pytest.raises(VerificationError, match="is not among .*by file, weights or recipe"):
+        verify(older, seeds, [other])
+    ck = torch.load(b, weights_only=True)
+    ck["state_dict"] = {k: v + 1e-3 if v.is_floating_point() else v for k, v in ck["state_dict"].items()}
+    moved = save_checkpoint(tmp_path / "moved" / "b.pt", ck)
+    with pytest.raises(VerificationError, match=r"moved/b.pt \(weights sha256 .*\) was trained from the same recipe "
+                                                r"but its weights differ"):
+        verify(doc, seeds, [moved])

@@ -64,6 +64,7 @@ def test_a_served_agent_gives_the_episodes_of_the_agent_in_process(checkpoint, t
     served = there["agent"]["config"]["served"]
     assert served["agent"] == "tfp" and served["checkpoint_sha256"] == here["agent"]["checkpoint_sha256"]
     assert served["config"] == here["agent"]["config"]
+    assert there["agent"]["weights_sha256"] == here["agent"]["weights_sha256"] is not None
 
 
 def test_a_dropped_server_loses_no_finished_episode(checkpoint, tmp_path):

@@ -109,6 +109,13 @@ class Agent(ABC):
         """Path of the weights used, hashed into results; None for scripted agents."""
         return None
 
+    def weights_sha256(self) -> str | None:
+        """sha256 of the weights alone (``checkpoint.weights_sha256``), recorded in results
+        beside the checkpoint file's: a retraining that gives the same weights in a file
+        that differs (its training log holds timings) is recognised by it. None where the
+        agent has no tfp-bench checkpoint."""
+        return None
+
 
 class AgentError(ValueError):
     """An agent returned something the executor cannot run."""

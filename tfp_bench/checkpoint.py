@@ -91,6 +91,13 @@ def weights_sha256(state_dict: dict[str, Any]) -> str:
     return h.hexdigest()
 
 
+def recipe(ck: dict[str, Any]) -> dict[str, Any]:
+    """What a checkpoint was trained from: policy config, training config and dataset
+    hash. A learned agent's results config is this (plus ``noise_scale`` where it is not
+    1), so two checkpoints of one recipe give results of one config hash."""
+    return {"policy": ck["policy_config"], "train": ck["train_config"], "dataset_sha256": ck["dataset_sha256"]}
+
+
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
     """Write ``payload`` (the ``REQUIRED`` keys but format and version) atomically to
     ``path``, with the format, version and ``weights_sha256`` of its state_dict."""

@@ -299,6 +299,7 @@ def _evaluate_locked(cfg: EvalConfig, out: Path, runner: _Runner, code: dict[str
         track=cfg.track, agent_name=cfg.agent, agent_config=agent.config(),
         checkpoint=agent.checkpoint_path(), privileged=agent.privileged,
         executor_params=cfg.executor.to_dict(), control_dt=session.chunked.control_dt,
-        seeds=seeds, episodes=[done[s] for s in seeds], code=code, perturbation=cfg.perturbation)
+        seeds=seeds, episodes=[done[s] for s in seeds], code=code, perturbation=cfg.perturbation,
+        weights_sha256=agent.weights_sha256())
     write_json_atomic(out / "results.json", results)
     return results

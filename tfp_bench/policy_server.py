@@ -9,7 +9,8 @@ Protocol (``PROTOCOL``), one agent per connection:
 1. client -> ``{"context": {env_id, obs_mode, horizon, action_low, action_high,
    control_dt}}``, the :class:`~tfp_bench.agent.AgentContext` minus its options (the
    server's own options, e.g. the checkpoint, complete it);
-2. server -> metadata ``{"protocol", "agent", "config", "checkpoint_sha256", "privileged"}``,
+2. server -> metadata ``{"protocol", "agent", "config", "checkpoint_sha256",
+   "weights_sha256", "privileged"}``,
    or ``{"error": message}`` when it cannot build the agent;
 3. then, per episode, client -> ``{"reset": seed}``, server -> ``{"ok": true}``; per query,
    client -> ``{"obs": {...}, "dt": seconds, "instruction": text}``, server ->
@@ -53,7 +54,8 @@ def metadata(agent) -> dict[str, Any]:
     from tfp_bench.results import file_sha256
 
     return {"protocol": PROTOCOL, "agent": agent.name, "config": agent.config(),
-            "checkpoint_sha256": file_sha256(agent.checkpoint_path()), "privileged": agent.privileged}
+            "checkpoint_sha256": file_sha256(agent.checkpoint_path()), "weights_sha256": agent.weights_sha256(),
+            "privileged": agent.privileged}
 
 
 def answer(agent, request: Any) -> dict[str, Any]:

@@ -2,7 +2,8 @@
 
 Schema ``tfp-bench/results`` version 1 (top-level keys):
   ``schema``, ``schema_version``; ``env`` {id, version, max_episode_steps}; ``track``
-  (obs mode); ``agent`` {name, config, config_hash, checkpoint_sha256, privileged};
+  (obs mode); ``agent`` {name, config, config_hash, checkpoint_sha256, privileged, and for a learned
+  agent ``weights_sha256``, the hash of its weights alone};
   ``executor`` {schedule, params, control_dt}; ``seeds`` (the episode seeds, in order);
   ``episodes`` [{seed, success, steps, queries, dt_mean, dt_std, dt_cv, failure_tag}
   and, where the env reports one, ``stage``: the task's privileged progress at the end
@@ -86,10 +87,12 @@ def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name
                   agent_config: dict[str, Any], checkpoint: str | None, privileged: bool,
                   executor_params: dict[str, Any], control_dt: float, seeds: list[int],
                   episodes: list[dict[str, Any]], code: dict[str, Any] | None = None,
-                  perturbation: str | None = None) -> dict[str, Any]:
+                  perturbation: str | None = None, weights_sha256: str | None = None) -> dict[str, Any]:
     """A results document; ``episodes`` must be one record per seed, in seed order.
     ``code`` is the code version the episodes ran with (default: read now);
-    ``perturbation`` the ``"dim:level"`` every episode ran under (recorded when set)."""
+    ``perturbation`` the ``"dim:level"`` every episode ran under (recorded when set);
+    ``weights_sha256`` the hash of the checkpoint's weights alone (recorded when set,
+    ``Agent.weights_sha256``)."""
     by_seed = {e["seed"]: e for e in episodes}
     if sorted(by_seed) != sorted(seeds) or len(episodes) != len(seeds):
         raise ValueError(f"episode records do not match the seeds: {len(episodes)} records for {len(seeds)} seeds")
@@ -112,6 +115,8 @@ def build_results(*, env_id: str, max_episode_steps: int, track: str, agent_name
                     "cpu_count": os.cpu_count()},
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+    if weights_sha256 is not None:
+        doc["agent"]["weights_sha256"] = weights_sha256
     if perturbation is not None:
         doc["perturbation"] = perturbation
     return doc

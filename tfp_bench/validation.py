@@ -325,6 +325,7 @@ def _check_agent(doc: dict[str, Any], p: list[str]) -> None:
                  "1-32 characters from letters, digits and _ . + -", optional=True)
     need(doc, "agent.config.dataset_sha256", p, or_null(matches(_HEX64)), "64 hex digits or null", optional=True)
     need(doc, "agent.checkpoint_sha256", p, or_null(matches(_HEX64)), "64 hex digits or null", optional=True)
+    need(doc, "agent.weights_sha256", p, matches(_HEX64), "64 hex digits", optional=True)
     flag = need(doc, "agent.privileged", p, is_bool, "true or false")
     _check_privilege(name, flag, p)
 

@@ -4,6 +4,13 @@ of its seeds through the same executor, and compare each episode's record exactl
 Evaluation is deterministic (the same seed gives the same episode on the same code), so a
 record that differs means the file does not come from that agent, that checkpoint or this
 code. What is compared per episode: ``success``, ``steps`` and ``queries``.
+
+The checkpoint is looked for among the given files and folders (:func:`find_checkpoint`):
+the file whose sha256 the entry records; else a tfp-bench checkpoint whose weights have
+the entry's ``weights_sha256`` (a retraining: its file differs, as its training log holds
+timings); else, for an entry that records no weights hash (written before it was
+recorded), a checkpoint of the entry's recipe (the same policy config, training config and
+dataset), whose episodes then decide.
 """
 
 from __future__ import annotations
@@ -34,29 +41,71 @@ class Verification:
     Attributes:
         seeds: the seeds re-run, in order.
         mismatches: seed -> {field: (recorded, re-run)} for every episode that differs.
-        checkpoint: the checkpoint file used (found by its sha256), or None.
+        checkpoint: the checkpoint file used, or None.
         commit: the code version the episodes were re-run with.
+        found_by: how the checkpoint was matched to the entry: ``file`` (its sha256),
+            ``weights`` (the weights' sha256) or ``recipe`` (see :func:`find_checkpoint`).
     """
 
     seeds: list[int]
     mismatches: dict[int, dict[str, tuple[Any, Any]]] = field(default_factory=dict)
     checkpoint: str | None = None
     commit: dict[str, Any] = field(default_factory=dict)
+    found_by: str | None = None
 
     @property
     def ok(self) -> bool:
         return not self.mismatches
 
 
-def find_by_sha256(sha256: str, candidates: Iterable[str | Path]) -> Path | None:
-    """The first file among ``candidates`` (files, or folders searched for ``*.pt``) whose
-    sha256 is ``sha256``."""
-    for c in candidates:
-        c = Path(c)
-        for p in sorted(c.rglob("*.pt")) if c.is_dir() else [c]:
-            if p.is_file() and file_sha256(p) == sha256:
-                return p
-    return None
+def _files(candidates: Iterable[str | Path]) -> list[Path]:
+    """The files among ``candidates`` (files, or folders searched for ``*.pt``), in order."""
+    out: list[Path] = []
+    for c in map(Path, candidates):
+        out += [p for p in (sorted(c.rglob("*.pt")) if c.is_dir() else [c]) if p.is_file()]
+    return out
+
+
+def find_checkpoint(doc: dict[str, Any], candidates: Iterable[str | Path]) -> tuple[Path, str]:
+    """The checkpoint of results document ``doc`` among ``candidates`` and how it was
+    matched: ``file`` (the recorded checkpoint sha256), ``weights`` (a tfp-bench
+    checkpoint of the same agent, env and track whose weights have the recorded
+    ``weights_sha256``) or ``recipe`` (where the document records no weights hash: such a
+    checkpoint whose policy config, training config and dataset hash are the document's).
+    VerificationError says what was looked for, and names a checkpoint of the recipe whose
+    weights differ (a retraining that did not give the same weights)."""
+    from tfp_bench.checkpoint import load_checkpoint, recipe, weights_sha256
+
+    candidates = list(candidates)
+    agent = doc["agent"]
+    files = _files(candidates)
+    path = next((p for p in files if file_sha256(p) == agent["checkpoint_sha256"]), None)
+    if path is not None:
+        return path, "file"
+    want_weights = agent.get("weights_sha256")
+    config = agent.get("config") if isinstance(agent.get("config"), dict) else {}
+    want_recipe = config_hash({k: config.get(k) for k in ("policy", "train", "dataset_sha256")})
+    differing: list[str] = []
+    for p in files:
+        try:
+            ck = load_checkpoint(p, agent=agent["name"], env_id=doc["env"]["id"], track=doc["track"])
+        except ValueError:  # another agent's, env's or track's checkpoint, or not a tfp-bench one
+            continue
+        weights = ck.get("weights_sha256") or weights_sha256(ck["state_dict"])
+        if want_weights is not None and weights == want_weights:
+            return p, "weights"
+        if config_hash(recipe(ck)) == want_recipe:
+            if want_weights is None:
+                return p, "recipe"
+            differing.append(f"{p} (weights sha256 {weights[:12]}...)")
+    where = ", ".join(map(str, candidates)) or "no given paths"
+    if differing:
+        raise VerificationError(
+            f"the file's checkpoint (sha256 {agent['checkpoint_sha256'][:12]}..., weights {want_weights[:12]}...) is "
+            f"not among {where}; {', '.join(differing)} was trained from the same recipe but its weights differ "
+            "(trained with other code, torch or device?), so it cannot reproduce these episodes")
+    raise VerificationError(f"the file's checkpoint (sha256 {agent['checkpoint_sha256'][:12]}...) is not among "
+                            f"{where}, by file, weights or recipe; pass --checkpoint PATH")
 
 
 def draw_seeds(seeds: list[int], k: int, draw_seed: int) -> list[int]:
@@ -72,19 +121,15 @@ def draw_seeds(seeds: list[int], k: int, draw_seed: int) -> list[int]:
 def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Path] = (),
            on_episode=None) -> Verification:
     """Re-run ``seeds`` of results document ``doc``; ``checkpoints`` are files or folders
-    searched for the checkpoint whose sha256 the document records."""
+    searched for the document's checkpoint (:func:`find_checkpoint`)."""
     from tfp_bench.harness import Session
 
     name = doc["agent"]["name"]
     cls = check_agent_class(name, resolve_agent(name))
     options: dict[str, Any] = {}
-    sha = doc["agent"].get("checkpoint_sha256")
-    path = None
-    if sha is not None:
-        path = find_by_sha256(sha, checkpoints)
-        if path is None:
-            raise VerificationError(f"the file's checkpoint (sha256 {sha[:12]}...) is not among "
-                                    f"{', '.join(map(str, checkpoints)) or 'no given paths'}; pass --checkpoint PATH")
+    path, found_by = None, None
+    if doc["agent"].get("checkpoint_sha256") is not None:
+        path, found_by = find_checkpoint(doc, list(checkpoints))
         options["checkpoint"] = str(path)
     elif cls.uses_checkpoint:
         raise VerificationError(f"agent {name!r} loads a checkpoint, but the file records none "
@@ -108,7 +153,8 @@ def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Pa
         if bool(session.agent.privileged) != bool(doc["agent"].get("privileged")):
             raise VerificationError(f"agent {name!r} is {'' if session.agent.privileged else 'not '}privileged, "
                                     f"the file says privileged: {doc['agent'].get('privileged')}")
-        out = Verification(seeds=list(seeds), checkpoint=None if path is None else str(path), commit=code_version())
+        out = Verification(seeds=list(seeds), checkpoint=None if path is None else str(path), commit=code_version(),
+                           found_by=found_by)
         for s in seeds:
             record, _ = session.run_episode(s)
             keys = COMPARED + (("perturbation",) if "perturbation" in by_seed[s] else ())

@@ -66,8 +66,9 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
             episodes: int = typer.Option(5, min=1, help="how many of the file's seeds to re-run"),
             seeds: str = typer.Option("", help="comma-separated seeds to re-run instead of a random draw"),
             draw_seed: int = typer.Option(-1, help="seed of the random draw of seeds (default: fresh, printed)"),
-            checkpoint: list[str] = typer.Option([], help="checkpoint file or folder to search by sha256 "
-                                                 "(repeatable; ./checkpoints is always searched)"),
+            checkpoint: list[str] = typer.Option([], help="checkpoint file or folder to search by sha256, "
+                                                 "then by weights or recipe (repeatable; ./checkpoints is always "
+                                                 "searched)"),
             root: str = typer.Option("", help="leaderboard folder whose verified marks to update "
                                      "(default ./leaderboards, when the file is one of its entries)")) -> None:
     """Re-run seeds of a results file with its agent and checkpoint; exit 1 if any episode differs."""
@@ -95,6 +96,10 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
         for s, diff in report.mismatches.items():
             console.print(f"  seed {s}: " + ", ".join(f"{k} recorded {a!r}, re-run {b!r}" for k, (a, b) in diff.items()))
         raise typer.Exit(1)
+    if report.found_by in ("weights", "recipe"):
+        console.print(f"checkpoint {report.checkpoint}: not the recorded file; "
+                      + ("its weights are the recorded ones" if report.found_by == "weights" else
+                         "trained from the entry's recipe (the entry records no weights hash)"))
     commit = report.commit.get("git_commit") or "unknown commit"
     console.print(f"[green]verified:[/green] {len(chosen)} of {len(chosen)} episodes identical at {commit[:8]}"
                   + (" (dirty tree)" if report.commit.get("git_dirty") else ""))
