@@ -258,21 +258,13 @@ def test_the_rgb_track_runs_end_to_end_at_the_track_image_size(tmp_path):
     assert isinstance(policy.encoder.cnns[0][-1], torch.nn.Linear) and policy.encoder.cnns[0][-1].in_features == 512
 
 
-def _as_retrained(src, dst):
-    """A copy of checkpoint ``src`` at ``dst`` whose file differs as a retraining's does
-    (the training log's timings), with the same weights."""
-    from tfp_bench.checkpoint import save_checkpoint
-
-    ck = torch.load(src, weights_only=True)
-    ck["log"][-1]["seconds"] += 1.0
-    return save_checkpoint(dst, ck)
-
-
 def test_an_entry_verifies_from_a_retrained_checkpoint(demos, tmp_path):
-    """Retraining gives the same weights in another file: verify finds it by the weights
-    hash the entry records, or, for an entry without one, by its recipe; a checkpoint of
-    the recipe whose weights differ is named and refused."""
+    """Retraining gives the same weights in another file (its log differs: timings, or
+    here a different ``log_every``, which changes no weight): verify finds it by the
+    weights hash the entry records, or, for an entry without one, by its recipe; a
+    checkpoint of the recipe whose weights differ is named and refused."""
     import copy
+    from dataclasses import replace
 
     from tfp_bench.checkpoint import save_checkpoint
     from tfp_bench.evaluation import EvalConfig, evaluate
@@ -288,9 +280,9 @@ def test_an_entry_verifies_from_a_retrained_checkpoint(demos, tmp_path):
     bad = copy.deepcopy(doc)
     bad["agent"]["weights_sha256"] = "a1b2"
     assert validate_results(bad, min_episodes=1) == ["agent.weights_sha256: expected 64 hex digits, got 'a1b2'"]
-    b = train(demos, "tfp", tmp_path / "b.pt", cfg, policy_overrides=TINY)
-    re = _as_retrained(b, tmp_path / "re" / "b.pt")
+    re = train(demos, "tfp", tmp_path / "re" / "b.pt", replace(cfg, log_every=1), policy_overrides=TINY)
     assert file_sha256(re) != doc["agent"]["checkpoint_sha256"]
+    assert load_checkpoint(re)["train_config"]["log_every"] != doc["agent"]["config"]["train"]["log_every"]
     seeds = [doc["episodes"][0]["seed"]]
 
     r = verify(doc, seeds, [tmp_path / "re"])
@@ -305,7 +297,7 @@ def test_an_entry_verifies_from_a_retrained_checkpoint(demos, tmp_path):
                   policy_overrides=TINY)
     with pytest.raises(VerificationError, match="is not among .*by file, weights or recipe"):
         verify(older, seeds, [other])
-    ck = torch.load(b, weights_only=True)
+    ck = torch.load(re, weights_only=True)
     ck["state_dict"] = {k: v + 1e-3 if v.is_floating_point() else v for k, v in ck["state_dict"].items()}
     moved = save_checkpoint(tmp_path / "moved" / "b.pt", ck)
     with pytest.raises(VerificationError, match=r"moved/b.pt \(weights sha256 .*\) was trained from the same recipe "

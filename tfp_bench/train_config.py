@@ -6,6 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 MODES: tuple[str, ...] = ("eatb", "shuffled", "full-episode")
+#: TrainConfig fields that change what training logs, not what it computes: two trainings
+#: that differ only in these give the same weights (no random stream reads them)
+LOG_ONLY_FIELDS: tuple[str, ...] = ("log_every",)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ the file whose sha256 the entry records; else a tfp-bench checkpoint whose weigh
 the entry's ``weights_sha256`` (a retraining: its file differs, as its training log holds
 timings); else, for an entry that records no weights hash (written before it was
 recorded), a checkpoint of the entry's recipe (the same policy config, training config and
-dataset), whose episodes then decide.
+dataset), whose episodes then decide. Training settings that change only what is logged
+(``LOG_ONLY_FIELDS``) are left out of both comparisons of config.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from tfp_bench.agent import check_agent_class, resolve_agent
 from tfp_bench.executor import ExecutorConfig
 from tfp_bench.results import code_version, config_hash, file_sha256
+from tfp_bench.train_config import LOG_ONLY_FIELDS
 
 COMPARED: tuple[str, ...] = ("success", "steps", "queries")
 
@@ -58,6 +60,14 @@ class Verification:
         return not self.mismatches
 
 
+def comparable(config: Any) -> Any:
+    """An agent config without its training's ``LOG_ONLY_FIELDS`` (which do not change the
+    weights): the form in which a re-run's config is compared with a file's."""
+    if not isinstance(config, dict) or not isinstance(config.get("train"), dict):
+        return config
+    return {**config, "train": {k: v for k, v in config["train"].items() if k not in LOG_ONLY_FIELDS}}
+
+
 def _files(candidates: Iterable[str | Path]) -> list[Path]:
     """The files among ``candidates`` (files, or folders searched for ``*.pt``), in order."""
     out: list[Path] = []
@@ -71,7 +81,8 @@ def find_checkpoint(doc: dict[str, Any], candidates: Iterable[str | Path]) -> tu
     matched: ``file`` (the recorded checkpoint sha256), ``weights`` (a tfp-bench
     checkpoint of the same agent, env and track whose weights have the recorded
     ``weights_sha256``) or ``recipe`` (where the document records no weights hash: such a
-    checkpoint whose policy config, training config and dataset hash are the document's).
+    checkpoint whose policy config, training config and dataset hash are the document's,
+    up to the training's ``LOG_ONLY_FIELDS``).
     VerificationError says what was looked for, and names a checkpoint of the recipe whose
     weights differ (a retraining that did not give the same weights)."""
     from tfp_bench.checkpoint import load_checkpoint, recipe, weights_sha256
@@ -84,7 +95,7 @@ def find_checkpoint(doc: dict[str, Any], candidates: Iterable[str | Path]) -> tu
         return path, "file"
     want_weights = agent.get("weights_sha256")
     config = agent.get("config") if isinstance(agent.get("config"), dict) else {}
-    want_recipe = config_hash({k: config.get(k) for k in ("policy", "train", "dataset_sha256")})
+    want_recipe = config_hash(comparable({k: config.get(k) for k in ("policy", "train", "dataset_sha256")}))
     differing: list[str] = []
     for p in files:
         try:
@@ -94,7 +105,7 @@ def find_checkpoint(doc: dict[str, Any], candidates: Iterable[str | Path]) -> tu
         weights = ck.get("weights_sha256") or weights_sha256(ck["state_dict"])
         if want_weights is not None and weights == want_weights:
             return p, "weights"
-        if config_hash(recipe(ck)) == want_recipe:
+        if config_hash(comparable(recipe(ck))) == want_recipe:
             if want_weights is None:
                 return p, "recipe"
             differing.append(f"{p} (weights sha256 {weights[:12]}...)")
@@ -146,9 +157,11 @@ def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Pa
     # a perturbed entry is re-run under its perturbation (each episode's draw is compared too)
     session = Session.build(doc["env"]["id"], doc["track"], name, executor, options, doc.get("perturbation"))
     try:
-        if config_hash(session.agent.config()) != doc["agent"]["config_hash"]:
+        built, recorded = session.agent.config(), doc["agent"].get("config")
+        if config_hash(built) != doc["agent"]["config_hash"] and (
+                path is None or config_hash(comparable(built)) != config_hash(comparable(recorded))):
             raise VerificationError(f"agent {name!r} as built here has config hash "
-                                    f"{config_hash(session.agent.config())}, the file records "
+                                    f"{config_hash(built)}, the file records "
                                     f"{doc['agent']['config_hash']}: not the agent that produced it")
         if bool(session.agent.privileged) != bool(doc["agent"].get("privileged")):
             raise VerificationError(f"agent {name!r} is {'' if session.agent.privileged else 'not '}privileged, "
