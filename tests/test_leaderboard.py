@@ -422,6 +422,10 @@ def test_verified_marks_show_while_the_entry_is_unchanged(tmp_path):
     # an absolute path and a second record keep the first
     record_verified(root, root / "state/TFP_ObjectSwap-v0" / dest.name, _record(dest, commit=None))
     assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "verified 2026-12-14 @ ?"
+    # a re-run from a retrained checkpoint says so; one from the recorded file does not
+    for found_by, shown in (("recipe", ", retrained"), ("weights", ", retrained"), ("file", "")):
+        record_verified(root, dest, _record(dest, checkpoint=found_by))
+        assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == f"verified 2026-12-14 @ 01234567{shown}"
     # the entry's bytes change: the mark no longer applies
     submit(put(tmp_path, make_doc(81)), root, replace=True)
     assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "-"
@@ -435,6 +439,8 @@ def test_record_verified_refuses_bad_records(tmp_path):
         record_verified(root, dest, _record(dest, file_sha256="0" * 64))
     with pytest.raises(ValueError, match=r"verified: expected an ISO 8601 date .*, got 'soon'"):
         record_verified(root, dest, _record(dest, verified="soon"))
+    with pytest.raises(ValueError, match="checkpoint: expected one of file, weights, recipe, got 'guessed'"):
+        record_verified(root, dest, _record(dest, checkpoint="guessed"))
     with pytest.raises(ValueError, match="expected an entry file under"):
         record_verified(root, tmp_path / "elsewhere.json", _record(dest))
     with pytest.raises(ValueError, match="expected an entry file under"):

@@ -13,9 +13,12 @@ Whether a row is privileged comes from the agent (``privileged_of``), not the fi
 Re-run checks (``tfp-bench verify``) are recorded in ``verified.json`` beside the entries::
 
     {"entries": {"<track>/<env>/<file>.json": {"file_sha256": ..., "verified": "<ISO date>",
-                 "commit": "<git commit or null>", "seeds": [...], "episodes": k}}}
+                 "commit": "<git commit or null>", "seeds": [...], "episodes": k,
+                 "checkpoint": "file" | "weights" | "recipe" (optional)}}}
 
-and shown as "verified <date> @ <commit8>" for as long as the entry file's bytes keep that sha256.
+and shown as "verified <date> @ <commit8>" for as long as the entry file's bytes keep that sha256
+(", retrained" added where the checkpoint re-run was a retraining: matched by its weights or
+its recipe, ``verify.find_checkpoint``).
 """
 
 from __future__ import annotations
@@ -242,6 +245,8 @@ _VERIFIED_CHECKS = {
     "seeds": (lambda v: isinstance(v, list) and all(map(is_count, v)), "an array of seeds"),
     "episodes": (is_count, "a non-negative integer"),
 }
+#: how the re-run's checkpoint was matched to the entry (absent from older records)
+CHECKPOINT_MATCHES: tuple[str, ...] = ("file", "weights", "recipe")
 
 
 def _record_problems(record: Any) -> list[str]:
@@ -254,6 +259,8 @@ def _record_problems(record: Any) -> list[str]:
             out.append(f"{key}: missing")
         elif not check(record[key]):
             out.append(f"{key}: expected {expected}, got {show(record[key])}")
+    if "checkpoint" in record and record["checkpoint"] not in CHECKPOINT_MATCHES:
+        out.append(f"checkpoint: expected one of {', '.join(CHECKPOINT_MATCHES)}, got {show(record['checkpoint'])}")
     return out
 
 
@@ -334,8 +341,8 @@ def _iso_date(text: str) -> str:
 
 
 def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> str | None:
-    """"verified <date> @ <commit8>" when ``verified`` holds a record of this entry's
-    current bytes; None otherwise."""
+    """"verified <date> @ <commit8>" (", retrained" where the re-run used a retrained
+    checkpoint) when ``verified`` holds a record of this entry's current bytes; None otherwise."""
     try:
         key = entry.path.resolve().relative_to(Path(root).resolve()).as_posix()
     except ValueError:
@@ -344,7 +351,8 @@ def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path)
     if record is None or record.get("file_sha256") != entry.file_sha256:
         return None
     commit = record.get("commit")
-    return f"verified {_iso_date(record['verified'])} @ {commit[:8] if isinstance(commit, str) else '?'}"
+    retrained = ", retrained" if record.get("checkpoint") in ("weights", "recipe") else ""
+    return f"verified {_iso_date(record['verified'])} @ {commit[:8] if isinstance(commit, str) else '?'}{retrained}"
 
 
 # ------------------------------------------------------------------ rows
@@ -473,7 +481,8 @@ def render_markdown(root: Path = DEFAULT_DIR) -> str:
              "(the A1 rows come from a real robot, not this simulation). "
              "A commit marked *+dirty* was evaluated from a working tree with uncommitted changes; "
              "*verified* names the date and commit of the last `tfp-bench verify` that re-ran "
-             "seeds of the entry and got the same episodes.", ""]
+             "seeds of the entry and got the same episodes (*retrained*: with a checkpoint trained again, "
+             "not the recorded file).", ""]
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):
             lines += [f"## {md_cell(env_id)} — {md_cell(track)} track", "",
@@ -560,7 +569,7 @@ def render_html(root: Path = DEFAULT_DIR) -> str:
              "<h1>tfp-bench leaderboard</h1><p>Success (%) with Wilson 95% error bars, coloured by executor "
              "schedule. Grey bars are numbers reported in the TFP paper, not run here. [dirty]: evaluated from a "
              "working tree with uncommitted changes; [verified ...]: seeds re-run by tfp-bench verify gave the "
-             "same episodes. LEADERBOARD.md has the tables.</p>"]
+             "same episodes (retrained: with a checkpoint trained again). LEADERBOARD.md has the tables.</p>"]
     n = 0
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):

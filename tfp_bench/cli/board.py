@@ -117,9 +117,12 @@ def _record_verified(path: Path, root: Path, report) -> None:
     if not root.is_dir() or path.resolve() not in {p.resolve() for p in entry_paths(root)}:
         return
     rel = path.resolve().relative_to(root.resolve()).as_posix()
-    record_verified(root, rel, {"file_sha256": file_sha256(path), "seeds": report.seeds,
-                                "episodes": len(report.seeds), "commit": report.commit.get("git_commit"),
-                                "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()})
+    record = {"file_sha256": file_sha256(path), "seeds": report.seeds, "episodes": len(report.seeds),
+              "commit": report.commit.get("git_commit"),
+              "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()}
+    if report.found_by is not None:
+        record["checkpoint"] = report.found_by
+    record_verified(root, rel, record)
     md_path, html_path = render(root)
     console.print(f"marked verified in {root / 'verified.json'}; rendered {md_path} and {html_path}")
 
