@@ -140,7 +140,7 @@ def verify(doc: dict[str, Any], seeds: list[int], checkpoints: Iterable[str | Pa
     options: dict[str, Any] = {}
     path, found_by = None, None
     if doc["agent"].get("checkpoint_sha256") is not None:
-        path, found_by = find_checkpoint(doc, list(checkpoints))
+        path, found_by = find_checkpoint(doc, checkpoints)
         options["checkpoint"] = str(path)
     elif cls.uses_checkpoint:
         raise VerificationError(f"agent {name!r} loads a checkpoint, but the file records none "
