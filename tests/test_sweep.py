@@ -1,6 +1,6 @@
 """Sweeps: spec checks, the plan of a learned sweep, tiny sweeps of scripted agents run
 for real on local processes and on a local Ray, resuming, a failing job, and that the
-committed sweep specs parse."""
+committed sweep specs parse and each names a table committed to leaderboards/."""
 
 from __future__ import annotations
 
@@ -107,3 +107,32 @@ def test_the_command_and_the_committed_specs(tmp_path):
     assert r.exit_code == 2 and "does not exist" in " ".join(r.output.split())
     for path in sorted((REPO / "sweeps").glob("*.toml")):
         assert load_spec(path).agents  # every committed spec parses and names real agents and envs
+
+
+def _committed_entry(spec, agent: str, env: str, schedule: str, seed: int, perturbation: str | None) -> bool:
+    """Whether leaderboards/ holds a results file of this job: the agent, schedule and
+    perturbation, and for a learned agent the budget's steps, the training seed and the
+    spec's noise scale."""
+    from tfp_bench.budgets import get_budget
+
+    folder = REPO / "leaderboards" / spec.track / env.replace("/", "_")
+    for path in (folder / "perturbed" if perturbation else folder).glob(f"{agent}__{schedule}__*.json"):
+        doc = json.loads(path.read_text())
+        if doc["agent"]["name"] != agent or doc.get("perturbation") != perturbation:
+            continue
+        if not spec.is_learned(agent):
+            return True
+        config = doc["agent"]["config"]
+        if (config["train"]["steps"], config["train"]["seed"]) == (get_budget(spec.budget).steps, seed) \
+                and config.get("noise_scale") == spec.noise_scale:
+            return True
+    return False
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "sweeps").glob("*.toml")), ids=lambda p: p.stem)
+def test_every_committed_spec_names_a_committed_table(path):
+    spec = load_spec(path)
+    missing = [(a, e, sch, seed, p) for e in spec.envs for a in spec.agents for sch in spec.schedules
+               for seed in (spec.train_seeds if spec.is_learned(a) else spec.train_seeds[:1])
+               for p in (None, *spec.perturbations) if not _committed_entry(spec, a, e, sch, seed, p)]
+    assert not missing, f"{path.name}: jobs with no committed results file: {missing}"
