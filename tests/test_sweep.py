@@ -109,30 +109,36 @@ def test_the_command_and_the_committed_specs(tmp_path):
         assert load_spec(path).agents  # every committed spec parses and names real agents and envs
 
 
-def _committed_entry(spec, agent: str, env: str, schedule: str, seed: int, perturbation: str | None) -> bool:
-    """Whether leaderboards/ holds a results file of this job: the agent, schedule and
-    perturbation, and for a learned agent the budget's steps, the training seed and the
-    spec's noise scale."""
-    from tfp_bench.budgets import get_budget
 
-    folder = REPO / "leaderboards" / spec.track / env.replace("/", "_")
-    for path in (folder / "perturbed" if perturbation else folder).glob(f"{agent}__{schedule}__*.json"):
+@pytest.fixture(scope="module")
+def committed_jobs() -> set[tuple]:
+    """(track, env, agent, schedule, perturbation, training) of every committed entry,
+    read once: training is None, and for a learned agent also (steps, training seed,
+    noise scale) of its config."""
+    from tfp_bench.envs import TRACKS
+
+    folders = [REPO / "leaderboards" / track for track in TRACKS]    # <track>/<env>/[perturbed/]
+    out = set()
+    for path in [p for f in folders for p in (*f.glob("*/*.json"), *f.glob("*/perturbed/*.json"))]:
         doc = json.loads(path.read_text())
-        if doc["agent"]["name"] != agent or doc.get("perturbation") != perturbation:
-            continue
-        if not spec.is_learned(agent):
-            return True
-        config = doc["agent"]["config"]
-        if (config["train"]["steps"], config["train"]["seed"]) == (get_budget(spec.budget).steps, seed) \
-                and config.get("noise_scale") == spec.noise_scale:
-            return True
-    return False
+        key = (doc["track"], doc["env"]["id"], doc["agent"]["name"], doc["executor"]["schedule"],
+               doc.get("perturbation"))
+        out.add(key + (None,))
+        config = doc["agent"].get("config") or {}
+        if "train" in config:
+            out.add(key + ((config["train"]["steps"], config["train"]["seed"], config.get("noise_scale")),))
+    return out
 
 
 @pytest.mark.parametrize("path", sorted((REPO / "sweeps").glob("*.toml")), ids=lambda p: p.stem)
-def test_every_committed_spec_names_a_committed_table(path):
+def test_every_committed_spec_names_a_committed_table(path, committed_jobs):
+    from tfp_bench.budgets import get_budget
+
     spec = load_spec(path)
+    steps = get_budget(spec.budget).steps
     missing = [(a, e, sch, seed, p) for e in spec.envs for a in spec.agents for sch in spec.schedules
                for seed in (spec.train_seeds if spec.is_learned(a) else spec.train_seeds[:1])
-               for p in (None, *spec.perturbations) if not _committed_entry(spec, a, e, sch, seed, p)]
+               for p in (None, *spec.perturbations)
+               if (spec.track, e, a, sch, p, (steps, seed, spec.noise_scale) if spec.is_learned(a) else None)
+               not in committed_jobs]
     assert not missing, f"{path.name}: jobs with no committed results file: {missing}"
