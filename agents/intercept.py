@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from tfp_bench.agent import Agent, AgentContext
+from tfp_bench.agents.base import Agent, AgentContext
+from tfp_bench.core.seeds import RANDOM_AGENT_STREAM, stream
 from tfp_bench.envs.a1.ee_control import EEControlConfig
 from tfp_bench.envs.occluded_intercept_expert import TAP_DEPTH, TAP_HOVER, TAP_LEAD_STEPS
-from tfp_bench.protocol import RANDOM_AGENT_STREAM, stream
 
 ENV_ID = "TFP/OccludedIntercept-v0"
 #: a TCP seen less than this above the mark's top has tapped it (m)

@@ -1,4 +1,4 @@
-"""The learned memory agents as :class:`tfp_bench.agent.Agent` s, loaded from a checkpoint:
+"""The learned memory agents as :class:`tfp_bench.agents.base.Agent` s, loaded from a checkpoint:
 one agent per memory (``memory.memory_spec``; ``learned_agent_class``)."""
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from tfp_bench.agent import Agent, AgentContext
-from tfp_bench.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint, recipe, weights_sha256
-from tfp_bench.protocol import SAMPLE_STREAM, stream
+from tfp_bench.agents.base import Agent, AgentContext
+from tfp_bench.agents.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint, recipe, weights_sha256
+from tfp_bench.core.budgets import DEFAULT_BUDGET
+from tfp_bench.core.seeds import SAMPLE_STREAM, stream
 
 from .features import flatten_state, tokenize
 from .memory import memory_spec
@@ -25,7 +26,7 @@ class LearnedAgent(Agent):
     sample a chunk (``euler_steps`` Euler steps) with a generator seeded by the episode seed.
 
     ``ctx.options``: ``checkpoint`` names the weights; without it they are looked up with
-    ``checkpoint.find_checkpoint`` from ``budget`` (default ``quick``), ``train_seed``
+    ``checkpoint.find_checkpoint`` from ``budget`` (default ``standard``, the commands' default), ``train_seed``
     (default 0) and ``checkpoint_dir`` (default ``checkpoints``). ``noise_scale`` scales the initial flow noise
     (default 1: sample the learned chunk distribution; 0: integrate from the noise's mean, one central chunk); a
     value other than 1 is part of the agent's config (and so of its results' config hash).
@@ -38,7 +39,7 @@ class LearnedAgent(Agent):
         super().__init__(ctx)
         self.name = self.memory_kind
         given = ctx.options.get("checkpoint")
-        budget = str(ctx.options.get("budget") or "quick")
+        budget = str(ctx.options.get("budget") or DEFAULT_BUDGET)
         seed = int(ctx.options.get("train_seed", 0))
         root = Path(ctx.options.get("checkpoint_dir") or DEFAULT_DIR)
         path = given or find_checkpoint(self.name, ctx.env_id, ctx.obs_mode, budget, seed, root)

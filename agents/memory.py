@@ -27,6 +27,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from tfp_bench.core.targets import load_target
+
 EPS_TAU = 1e-2  # eps in tau = softplus(.) + eps (seconds)
 
 
@@ -234,7 +236,6 @@ def spec_from_target(target: str) -> MemorySpec:
     as it is, or an ``nn.Module`` class built as ``Class(d_x, d_h)`` whose ``step(x, h, dt)``
     gives the new belief (class attributes ``uses_dt`` (default True) and ``stateful``
     (default True) fill the row). ValueError says what could not be loaded."""
-    from tfp_bench.agent import load_target
 
     obj = load_target(target, "memory")
     if isinstance(obj, MemorySpec):

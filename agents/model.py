@@ -215,7 +215,7 @@ class MemoryPolicy(nn.Module):
 
     @classmethod
     def from_checkpoint(cls, ck: dict[str, Any]) -> MemoryPolicy:
-        """The policy of a loaded checkpoint (``tfp_bench.checkpoint.load_checkpoint``), in
+        """The policy of a loaded checkpoint (``tfp_bench.agents.checkpoint.load_checkpoint``), in
         eval mode."""
         policy = cls(PolicyConfig(**{"image_encoder": "pool", **ck["policy_config"]}), ck["obs_dim"],
                      len(ck["vocab"]), len(ck["camera_keys"]))  # checkpoints before the field had ``pool``

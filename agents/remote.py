@@ -1,10 +1,10 @@
 """An agent that runs elsewhere: each query goes to a policy server
-(``tfp-bench serve``, ``tfp_bench.policy_server``) over a websocket, as openpi's clients
+(``tfp-bench serve``, ``tfp_bench.serving.server``) over a websocket, as openpi's clients
 query a model served on a GPU machine. The executor, its dt and the results stay here.
 
 ``ctx.options``: ``remote`` the server's ``ws://host:port`` (required), ``timeout`` the
 seconds to wait for a connection or an answer (default 30). A server that does not
-answer in time, or a connection that drops, raises :class:`~tfp_bench.agent.AgentError`
+answer in time, or a connection that drops, raises :class:`~tfp_bench.agents.base.AgentError`
 naming the server and what it was asked: the evaluation writes every other episode and
 names the failed seeds, and running it again runs only those, on a new connection.
 """
@@ -16,9 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from tfp_bench.agent import Agent, AgentContext, AgentError
-from tfp_bench.msgpack_numpy import packb, unpackb
-from tfp_bench.policy_server import PROTOCOL
+from tfp_bench.agents.base import Agent, AgentContext, AgentError
+from tfp_bench.core.wire import PROTOCOL, packb, unpackb
 
 DEFAULT_TIMEOUT = 30.0
 

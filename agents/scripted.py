@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from tfp_bench.agent import Agent, AgentContext
+from tfp_bench.agents.base import Agent, AgentContext
+from tfp_bench.core.seeds import RANDOM_AGENT_STREAM, stream
 from tfp_bench.envs import expert_rng, make_expert
-from tfp_bench.protocol import RANDOM_AGENT_STREAM, stream
 
 
 class OracleAgent(Agent):

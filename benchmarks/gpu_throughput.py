@@ -51,7 +51,7 @@ def env_steps_per_s(num_envs: int, steps: int, backend: str) -> float:
 
 
 def train_chunks_per_s(dataset: Path, device: str, steps: int, out: Path) -> float:
-    from tfp_bench.training import TrainConfig, train
+    from tfp_bench.training.train import TrainConfig, train
 
     ck = torch.load(train(dataset, "tfp", out, TrainConfig(steps=steps, log_every=steps), device=device),
                     weights_only=True)
@@ -77,7 +77,7 @@ def main() -> None:
     for n in (int(v) for v in args.num_envs.split(",")):
         rate = env_steps_per_s(n, args.steps, args.sim_backend)
         print(f"| {n} | {args.sim_backend} | {rate:.0f} | {rate / cpu_rate:.1f} |")
-    from tfp_bench.dataset import collect
+    from tfp_bench.training.dataset import collect
 
     tmp = Path(tempfile.mkdtemp())
     tracks = [("state", 20)] + ([("rgb", 5)] if args.rgb else [])

@@ -24,11 +24,11 @@ import tfp_bench  # noqa: F401  (first: headless GL backend)
 import gymnasium as gym
 import numpy as np
 
-from tfp_bench.agent import Agent
+from tfp_bench.agents.base import Agent
 from tfp_bench.envs import expert_rng, make_expert
-from tfp_bench.evaluation import EvalConfig, evaluate
-from tfp_bench.executor import ChunkExecutor, ExecutorConfig
-from tfp_bench.harness import AgentPolicy, Session, make_env
+from tfp_bench.harness.evaluation import EvalConfig, evaluate
+from tfp_bench.harness.executor import ChunkExecutor, ExecutorConfig
+from tfp_bench.harness.session import AgentPolicy, Session, make_env
 
 ENV = "TFP/ObjectSwap-v0"
 H = 10

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from tfp_bench.envs.libero.env import CAMERAS
 from tfp_bench.envs.libero.suites import WAIT_ACTION, WAIT_STEPS, libero_modules, suite_tasks
-from tfp_bench.protocol import TEST_SEED_START
+from tfp_bench.core.seeds import TEST_SEED_START
 
 IDS = {"spatial": "TFP/LIBERO-Spatial-v0", "object": "TFP/LIBERO-Object-v0", "goal": "TFP/LIBERO-Goal-v0",
        "long": "TFP/LIBERO-Long-v0"}

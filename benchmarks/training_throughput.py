@@ -1,4 +1,4 @@
-"""Training throughput on the CPU: tfp-bench's EATB training loop (``tfp_bench.training.train``)
+"""Training throughput on the CPU: tfp-bench's EATB training loop (``tfp_bench.training.train.train``)
 against a bare PyTorch loop of the same model, batch size and optimiser (the limit:
 one fixed batch, pre-indexed, no sampling, no logging), in chunks per second, measured
 in one run, interleaved, per thread count.
@@ -24,8 +24,8 @@ import torch
 
 from tfp_bench.agents.configs import config_for
 from tfp_bench.agents.model import MemoryPolicy
-from tfp_bench.dataset import collect
-from tfp_bench.training import Demos, EATBSampler, TrainConfig, _normalise, env_policy_defaults, train
+from tfp_bench.training.dataset import collect
+from tfp_bench.training.train import Demos, EATBSampler, TrainConfig, _normalise, env_policy_defaults, train
 
 
 def ours(dataset: Path, agent: str, steps: int, out: Path) -> float:

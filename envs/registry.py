@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from tfp_bench.executor import DEMO_SCHEDULES
-from tfp_bench.protocol import EXPERT_STREAM, stream
+from tfp_bench.core.schedules import DEMO_SCHEDULES
+from tfp_bench.core.seeds import EXPERT_STREAM, stream
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ class TaskSpec:
         expert: ``module:Class`` of the scripted expert, built as ``Expert(rng)``.
         simulator: a key of ``SIMULATORS``.
         demo_schedule: the executor schedule the learned agents' demonstrations are
-            collected under (``tfp_bench.executor.DEMO_SCHEDULES``): ``adaptive``, the
+            collected under (``tfp_bench.core.schedules.DEMO_SCHEDULES``): ``adaptive``, the
             protocol's, or ``mixed`` where the intervals' pattern is what the task tests.
     """
 

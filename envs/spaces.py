@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import shared_memory as _shared_memory
 
-from tfp_bench.results import FAILURE_TAGS
+from tfp_bench.core.failures import FAILURE_TAGS
 
 INSTRUCTION_CHARSET: str = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ,.'-"
 INSTRUCTION_MAX_LEN: int = 128   # LIBERO's longest (86 characters) with the language perturbation's prefix and suffix

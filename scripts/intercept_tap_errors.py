@@ -20,8 +20,8 @@ import torch
 
 import tfp_bench  # noqa: F401  (registers the envs)
 from tfp_bench.envs.occluded_intercept import InterceptTiming
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.harness import Session
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.harness.session import Session
 
 DEV_SEED0 = 7_000_000
 WINDOW_S = InterceptTiming().window  # the default task's tap window half-width (s)

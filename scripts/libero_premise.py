@@ -17,7 +17,7 @@ import gymnasium as gym
 import tfp_bench  # noqa: F401  (registers the ids)
 from tfp_bench.envs.libero.premise import check_premise
 from tfp_bench.envs.libero.suites import INIT_STATES_PER_TASK, SUITES, TASKS_PER_SUITE
-from tfp_bench.protocol import TEST_SEED_START
+from tfp_bench.core.seeds import TEST_SEED_START
 
 IDS = {"spatial": "TFP/LIBERO-Spatial-v0", "object": "TFP/LIBERO-Object-v0", "goal": "TFP/LIBERO-Goal-v0",
        "long": "TFP/LIBERO-Long-v0"}

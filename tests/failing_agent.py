@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 
 from tfp_bench.agents.scripted import RandomAgent
-from tfp_bench.protocol import test_seeds
+from tfp_bench.core.seeds import test_seeds
 
 #: names the seed to fail on (``none``: fail on none); default: the 5th test seed
 FAIL_SEED_ENV = "TFP_TEST_FAIL_SEED"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tfp_bench.agent import Agent
+from tfp_bench.agents.base import Agent
 
 
 class HoldHomeAgent(Agent):

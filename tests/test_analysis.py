@@ -15,17 +15,17 @@ from typer.testing import CliRunner
 
 from tfp_bench.agents.memory import GRUMemory, LTCMemory, S4DMemory, build_memory
 from tfp_bench.agents.model import MemoryPolicy
-from tfp_bench.checkpoint import load_checkpoint
+from tfp_bench.agents.checkpoint import load_checkpoint
 from tfp_bench.cli import app
-from tfp_bench.dataset import collect
-from tfp_bench.evaluation import EvalConfig, evaluate
-from tfp_bench.executor import ChunkExecutor, ExecutorConfig
-from tfp_bench.gains import GainConfig, analyze_gains, gain_changes
-from tfp_bench.intervention import InterventionConfig, analyze_intervention, decode_with
-from tfp_bench.memory_trace import Trace, load_traces, read_trace
-from tfp_bench.protocol import test_seeds as eval_seeds
-from tfp_bench.training import TrainConfig, train
-from tfp_bench.video import annotate, outcome_text
+from tfp_bench.training.dataset import collect
+from tfp_bench.harness.evaluation import EvalConfig, evaluate
+from tfp_bench.harness.executor import ChunkExecutor, ExecutorConfig
+from tfp_bench.analysis.gains import GainConfig, analyze_gains, gain_changes
+from tfp_bench.analysis.intervention import InterventionConfig, analyze_intervention, decode_with
+from tfp_bench.harness.memory_trace import Trace, load_traces, read_trace
+from tfp_bench.core.seeds import test_seeds as eval_seeds
+from tfp_bench.training.train import TrainConfig, train
+from tfp_bench.harness.video import annotate, outcome_text
 
 TINY = {"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1}
 ENV = "TFP/ObjectSwap-v1"
@@ -162,7 +162,8 @@ def test_an_env_without_events_gets_its_stage_changes(expert_runs):
             obs, r, term, trunc, info = self.env.step(action)
             return obs, r, term, trunc, {k: v for k, v in info.items() if k != "events"}
 
-    from tfp_bench.agent import AgentContext, make_agent
+    from tfp_bench.agents.base import AgentContext
+    from tfp_bench.agents.registry import make_agent
 
     env = ChunkExecutor(NoEvents(gym.make(ENV)), ExecutorConfig())
     ctx = AgentContext(ENV, "state", 10, tuple(env.env.action_space.low), tuple(env.env.action_space.high), 0.05)

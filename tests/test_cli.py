@@ -48,28 +48,28 @@ def test_collect(tmp_path):
 
 def test_unknown_budget_is_a_clear_error_before_any_work(tmp_path):
     r = runner.invoke(app, ["train", "--agent", "tfp", "--budget", "huge", "--out", str(tmp_path / "ck.pt")])
-    assert r.exit_code == 2 and "unknown budget 'huge'; valid: quick, standard, full, large" in r.output
+    assert r.exit_code == 2 and "unknown budget 'huge'; valid: quick, standard, long, large" in r.output
     assert not (tmp_path / "ck.pt").exists()
 
 
 def test_a_stale_run_folder_is_set_aside_not_lost(tmp_path):
-    from tfp_bench.cli import _set_aside
+    from tfp_bench.pipeline.steps import set_aside
 
     run = tmp_path / "tfp__TFP_ObjectSwap-v0__state__adaptive"
     for n in (1, 2):
         (run / "episodes").mkdir(parents=True)
         (run / "episodes" / "1000000.json").write_text(str(n))
-        _set_aside(run)
+        set_aside(run)
         assert not run.exists() and (tmp_path / f"{run.name}.prev{n}" / "episodes" / "1000000.json").read_text() == str(n)
-    _set_aside(run)  # nothing there: nothing to do
+    set_aside(run)  # nothing there: nothing to do
 
 
 def test_budgets_and_checkpoint_names():
-    from tfp_bench.budgets import budget_label, get_budget
-    from tfp_bench.checkpoint import default_path
+    from tfp_bench.core.budgets import budget_label, get_budget
+    from tfp_bench.agents.checkpoint import default_path
 
     assert get_budget("large").describe() == "300 demos, 40000 steps"
-    with pytest.raises(ValueError, match="unknown budget 'huge'; valid: quick, standard, full, large"):
+    with pytest.raises(ValueError, match="unknown budget 'huge'; valid: quick, standard, long, large"):
         get_budget("huge")
     assert budget_label("large", 40000) == "large" and budget_label("large", 5) == "large-5steps"
     names = {default_path(a, "TFP/ObjectSwap-v0", "state", b, s).name
@@ -120,7 +120,7 @@ def test_unknown_track_for_an_env_is_a_clear_error():
 def test_the_defaults_are_the_newcomer_run():
     """`tfp-bench run --agent tfp` with no other flag: OccludedIntercept, the standard
     budget, the adaptive schedule, 100 test episodes (README: what to expect)."""
-    from tfp_bench.budgets import get_budget
+    from tfp_bench.core.budgets import get_budget
     from tfp_bench.cli.common import DEFAULT_BUDGET, DEFAULT_ENV, EVAL_EPISODES, EXEC
 
     assert (DEFAULT_ENV, DEFAULT_BUDGET, EXEC.schedule, EVAL_EPISODES) == (

@@ -19,7 +19,7 @@ from tfp_bench.envs.object_swap import ObjectSwapEnv
 from tfp_bench.envs.spaces import (INSTRUCTION_TOKENS, INSTRUCTION_VOCAB, NO_FAILURE, InstructionText,
                                    check_numeric_info, decode_events, decode_instruction, encode_instruction,
                                    failure_tag_name, instruction_space)
-from tfp_bench.results import FAILURE_TAGS
+from tfp_bench.harness.results import FAILURE_TAGS
 
 SWAP, COUNT, SHELL = "TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0", "TFP/ShellGameTouch-v0"
 SWAP_TEXT = "swap the red block and the blue block"

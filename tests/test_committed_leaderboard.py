@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from tfp_bench.leaderboard import (entry_path, entry_paths, load_entry_files, load_verified,
+from tfp_bench.board.leaderboard import (entry_path, entry_paths, load_entry_files, load_verified,
                                    privileged_of, render_html, render_markdown)
-from tfp_bench.validation import validate_results
+from tfp_bench.board.schema import validate_results
 
 # the repository's committed leaderboard (the library's default is ./leaderboards of the caller)
 DEFAULT_DIR = Path(__file__).resolve().parents[1] / "leaderboards"

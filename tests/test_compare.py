@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tfp_bench.compare import comparison_table, load_results, pooled_table
+from tfp_bench.board.compare import comparison_table, load_results, pooled_table
 
 
 def _doc(agent, successes, n=100, env="TFP/ShellGameTouch-v0", tag="Target", schedule="adaptive"):
@@ -55,7 +55,7 @@ def test_paired_column_needs_the_same_seeds():
 
 
 def test_paired_statistics():
-    from tfp_bench.stats import mcnemar_exact, paired_difference_interval
+    from tfp_bench.core.stats import mcnemar_exact, paired_difference_interval
 
     assert mcnemar_exact(0, 0) == 1.0 and mcnemar_exact(3, 3) == 1.0
     assert abs(mcnemar_exact(10, 2) - 158 / 4096) < 1e-12  # 2 * (C(12,0) + C(12,1) + C(12,2)) / 2^12

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tfp_bench.dataset import collect, load_dataset
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.protocol import TEST_SEED_START
+from tfp_bench.training.dataset import collect, load_dataset
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.core.seeds import TEST_SEED_START
 
 
 @pytest.fixture(scope="module")

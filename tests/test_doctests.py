@@ -47,7 +47,7 @@ def test_the_examples_are_found():
     """Guard against a finder that silently finds nothing (the executor's example was once
     never run, and failed)."""
     assert "tfp_bench.envs.registry" in _modules() and "tfp_bench.agents.memory" in _modules()
-    mods = ["tfp_bench.executor", "tfp_bench.protocol", "tfp_bench.checkpoint", "tfp_bench.budgets"]
+    mods = ["tfp_bench.harness.executor", "tfp_bench.core.seeds", "tfp_bench.agents.checkpoint", "tfp_bench.core.budgets"]
     found = {m: sum(len(t.examples) for t in doctest.DocTestFinder().find(importlib.import_module(m), m))
              for m in mods}
     assert all(n > 0 for n in found.values()), found

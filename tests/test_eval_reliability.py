@@ -20,12 +20,12 @@ from pathlib import Path
 import pytest
 
 from tests.failing_agent import FAIL_SEED_ENV, SEED_LOG_ENV
-from tfp_bench.evaluation import EpisodeError, EpisodeFileWarning, EvalConfig, evaluate, load_records
-from tfp_bench.harness import Session
-from tfp_bench.io import write_json_atomic, write_text_atomic
-from tfp_bench.protocol import test_seeds as eval_seeds
-from tfp_bench.run_folder import locked
-from tfp_bench.workers import Terminated, sigterm_raises
+from tfp_bench.harness.evaluation import EpisodeError, EpisodeFileWarning, EvalConfig, evaluate, load_records
+from tfp_bench.harness.session import Session
+from tfp_bench.core.io import write_json_atomic, write_text_atomic
+from tfp_bench.core.seeds import test_seeds as eval_seeds
+from tfp_bench.harness.run_folder import locked
+from tfp_bench.harness.workers import Terminated, sigterm_raises
 
 ENV = "TFP/ObjectSwap-v0"
 MARK = "TFP_TEST_PROCESS_MARK"  # put in a test run's environment, so its processes can be found
@@ -128,7 +128,7 @@ def test_the_parent_watchdog_alone_ends_an_orphan(tmp_path):
     """The portable fallback: without the Linux death signal, polling the parent pid ends
     a worker whose parent was killed."""
     marker = uuid.uuid4().hex
-    child = "import sys; from tfp_bench.workers import _watch_parent; _watch_parent(int(sys.argv[1]), 0.1)"
+    child = "import sys; from tfp_bench.harness.workers import _watch_parent; _watch_parent(int(sys.argv[1]), 0.1)"
     parent = ("import os, subprocess, sys, time; "
               f"p = subprocess.Popen([sys.executable, '-c', {child!r}, str(os.getpid())]); print(p.pid, flush=True); "
               "time.sleep(120)")
@@ -315,7 +315,7 @@ def test_atomic_writes_get_the_permissions_of_open(mask, tmp_path, umask):
 
 
 def test_run_and_leaderboard_files_are_readable_by_others(tmp_path, umask):
-    from tfp_bench.leaderboard import render
+    from tfp_bench.board.leaderboard import render
 
     umask(0o022)
     before = signal.getsignal(signal.SIGTERM)

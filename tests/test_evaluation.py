@@ -12,12 +12,12 @@ import time
 import gymnasium as gym
 import pytest
 
-from tfp_bench.agent import AgentError
-from tfp_bench.evaluation import EpisodeFileWarning, EvalConfig, evaluate, load_records
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.harness import Session
-from tfp_bench.protocol import test_seeds as eval_seeds, train_seeds
-from tfp_bench.validation import validate_results
+from tfp_bench.agents.base import AgentError
+from tfp_bench.harness.evaluation import EpisodeFileWarning, EvalConfig, evaluate, load_records
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.harness.session import Session
+from tfp_bench.core.seeds import test_seeds as eval_seeds, train_seeds
+from tfp_bench.board.schema import validate_results
 
 
 def _strip(doc):
@@ -40,7 +40,7 @@ def test_same_seeds_give_identical_results_and_workers_do_not_matter(tmp_path):
 
 def test_resume_after_kill_neither_loses_nor_repeats(tmp_path):
     out = tmp_path / "run"
-    code = ("from tfp_bench.evaluation import EvalConfig, evaluate; "
+    code = ("from tfp_bench.harness.evaluation import EvalConfig, evaluate; "
             f"evaluate(EvalConfig(env_id='TFP/ObjectSwap-v0', agent='random', episodes=4), {str(out)!r})")
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
     deadline = time.time() + 120
@@ -83,7 +83,7 @@ def test_plugin_agent_by_module_class_and_bad_chunks_name_the_agent():
     s = Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NaNAgent", ExecutorConfig())
     with pytest.raises(AgentError, match=r"the chunk returned by agent 'nan-agent' contains NaN or inf in rows \[2\]"):
         s.run_episode(0)
-    with pytest.raises(ValueError, match=r"NotAnAgent, which is not a subclass of tfp_bench.agent.Agent"):
+    with pytest.raises(ValueError, match=r"NotAnAgent, which is not a subclass of tfp_bench.agents.base.Agent"):
         Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:NotAnAgent", ExecutorConfig())
     with pytest.raises(ValueError, match=r"has no attribute 'Missing'"):
         Session.build("TFP/ObjectSwap-v0", "state", "tests.plugin_agent:Missing", ExecutorConfig())

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tfp_bench  # noqa: F401
-from tfp_bench.executor import (SCHEDULES, ChunkExecutor, ExecutorConfig, adaptive_prefix, choose_prefix,
+from tfp_bench.harness.executor import (SCHEDULES, ChunkExecutor, ExecutorConfig, adaptive_prefix, choose_prefix,
                                 risk_profile, schedule_stats)
 
 H = 10

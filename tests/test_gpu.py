@@ -46,9 +46,9 @@ def test_batched_shell_game_resets_steps_and_keeps_the_answer_out_of_the_observa
 
 
 def test_training_on_cuda_keeps_the_cpu_random_streams(tmp_path):
-    from tfp_bench.checkpoint import load_checkpoint
-    from tfp_bench.dataset import collect
-    from tfp_bench.training import TrainConfig, train
+    from tfp_bench.agents.checkpoint import load_checkpoint
+    from tfp_bench.training.dataset import collect
+    from tfp_bench.training.train import TrainConfig, train
 
     collect("TFP/ObjectSwap-v1", 2, tmp_path / "demos")
     tiny = {"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1}

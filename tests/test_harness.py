@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.harness import Session
-from tfp_bench.memory_trace import INTROSPECT_KEY
-from tfp_bench.training import TrainConfig, train
-from tfp_bench.dataset import collect
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.harness.session import Session
+from tfp_bench.harness.memory_trace import INTROSPECT_KEY
+from tfp_bench.training.train import TrainConfig, train
+from tfp_bench.training.dataset import collect
 
 
 def _torchrl_rollout(session: Session, seed: int):

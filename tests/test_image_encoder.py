@@ -8,8 +8,8 @@ from torch.nn import functional as F
 
 from tfp_bench.agents.configs import PolicyConfig
 from tfp_bench.agents.model import SpatialSoftmax, image_cnn
-from tfp_bench.augment import random_shift
-from tfp_bench.train_config import TrainConfig
+from tfp_bench.training.augment import random_shift
+from tfp_bench.training.config import TrainConfig
 
 
 def test_random_shift_crops_the_padded_image_at_a_seeded_offset():

@@ -9,15 +9,15 @@ import warnings
 
 import pytest
 
-from tfp_bench import leaderboard
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.plots import REPORTED_COLOUR, SCHEDULE_COLOURS
-from tfp_bench.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, load_entries, load_verified,
+from tfp_bench.board import leaderboard
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.board.page_plots import REPORTED_COLOUR, SCHEDULE_COLOURS
+from tfp_bench.board.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, load_entries, load_verified,
                                    md_cell, privileged_of, record_verified, render, render_html, render_markdown,
                                    submit)
-from tfp_bench.protocol import test_seeds as eval_seeds
-from tfp_bench.results import build_results, config_hash
-from tfp_bench.validation import MAX_EPISODES, MAX_FILE_BYTES, validate_results
+from tfp_bench.core.seeds import test_seeds as eval_seeds
+from tfp_bench.harness.results import build_results, config_hash
+from tfp_bench.board.schema import MAX_EPISODES, MAX_FILE_BYTES, validate_results
 
 CLEAN = {"package_version": "0.1.0", "git_commit": "ab" * 20, "git_dirty": False}
 SHA = "1c53506d7a29515090d4ba38419eae982bd8e46b7903dabb5774b8f0a03e799d"
@@ -94,7 +94,7 @@ def test_only_track_folders_are_entries(tmp_path):
 
 
 def test_training_label_tells_budgets_apart(tmp_path):
-    from tfp_bench.leaderboard import training_label
+    from tfp_bench.board.leaderboard import training_label
 
     assert training_label({"train": {"steps": 40000, "mode": "eatb"}, "dataset_sha256": SHA}) == "40k steps, data 1c53506d"
     assert training_label({"train": {"steps": 6500, "mode": "shuffled"}}) == "6500 steps (shuffled)"
@@ -480,7 +480,7 @@ def _perturbed(doc: dict, name: str) -> dict:
 
 
 def test_perturbed_entries_sit_apart_and_render_the_robustness_view(tmp_path):
-    from tfp_bench.robustness import robustness
+    from tfp_bench.board.robustness import robustness
 
     root = tmp_path / "lb"
     submit(put(tmp_path, make_doc(80)), root)

@@ -11,12 +11,12 @@ import torch
 from tfp_bench.agents.configs import AGENT_NAMES, PolicyConfig, config_for
 from tfp_bench.agents.memory import memory_spec
 from tfp_bench.agents.model import MemoryPolicy
-from tfp_bench.checkpoint import load_checkpoint
-from tfp_bench.dataset import collect
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.harness import Session
-from tfp_bench.results import file_sha256
-from tfp_bench.training import TrainConfig, train
+from tfp_bench.agents.checkpoint import load_checkpoint
+from tfp_bench.training.dataset import collect
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.harness.session import Session
+from tfp_bench.harness.results import file_sha256
+from tfp_bench.training.train import TrainConfig, train
 
 TINY = {"d_h": 32, "d_x": 32, "enc_hidden": 32, "dec_width": 32, "dec_blocks": 1}
 
@@ -97,7 +97,7 @@ def test_checkpoints_are_found_by_budget_and_seed(demos, tmp_path, monkeypatch):
     so a checkpoint of one budget is never evaluated as another's."""
     from typer.testing import CliRunner
 
-    from tfp_bench.checkpoint import default_path
+    from tfp_bench.agents.checkpoint import default_path
     from tfp_bench.cli import app
 
     monkeypatch.chdir(tmp_path)
@@ -121,7 +121,7 @@ def test_training_device_is_checked_and_recorded(demos, tmp_path):
     from typer.testing import CliRunner
 
     from tfp_bench.cli import app
-    from tfp_bench.training import resolve_device
+    from tfp_bench.training.train import resolve_device
 
     with pytest.raises(ValueError, match=r"unknown device 'tpu'; expected auto, cpu, cuda or cuda:N"):
         resolve_device("tpu")
@@ -142,7 +142,7 @@ def test_training_device_is_checked_and_recorded(demos, tmp_path):
 
 
 def test_a_checkpoint_at_its_old_name_is_converted_when_its_budget_matches(demos, tmp_path, monkeypatch):
-    from tfp_bench.checkpoint import default_path, find_checkpoint, legacy_path, save_checkpoint
+    from tfp_bench.agents.checkpoint import default_path, find_checkpoint, legacy_path, save_checkpoint
 
     monkeypatch.chdir(tmp_path)
     ck = load_checkpoint(train(demos, "gru", tmp_path / "g.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2),
@@ -169,9 +169,9 @@ def test_evaluation_workers_do_not_import_training(demos, tmp_path):
     import sys
 
     ck = train(demos, "tfp", tmp_path / "t.pt", TrainConfig(steps=1, batch_episodes=1, unroll=2), policy_overrides=TINY)
-    code = ("import sys; from tfp_bench.evaluation import _init_worker, EvalConfig; "
+    code = ("import sys; from tfp_bench.harness.evaluation import _init_worker, EvalConfig; "
             f"_init_worker(EvalConfig(env_id='TFP/ObjectSwap-v0', agent='tfp', agent_options={{'checkpoint': {str(ck)!r}}}), {str(tmp_path / 'run')!r}); "
-            "print(sorted(m for m in ('tfp_bench.training', 'tfp_bench.dataset') if m in sys.modules))")
+            "print(sorted(m for m in ('tfp_bench.training.train', 'tfp_bench.training.dataset') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[]"
@@ -191,7 +191,7 @@ class LeakyMemory(torch.nn.Module):
 def test_a_new_memory_is_one_class_and_one_row(demos, tmp_path, monkeypatch):
     """The claim CONTRIBUTING makes: with a class and a row, the memory is an agent that
     trains, is listed and evaluates by name, with no other edit."""
-    from tfp_bench.agent import available_agents
+    from tfp_bench.agents.registry import available_agents
     from tfp_bench.agents.memory import MEMORIES, MemorySpec
 
     monkeypatch.setitem(MEMORIES, "leaky", MemorySpec(lambda d_x, d_h, dt0: LeakyMemory(d_x, d_h), False, "leaky"))
@@ -205,8 +205,8 @@ def test_a_new_memory_is_one_class_and_one_row(demos, tmp_path, monkeypatch):
 
 
 def test_the_sampling_noise_scale_is_recorded_checked_and_verified(demos, tmp_path):
-    from tfp_bench.evaluation import EvalConfig, evaluate
-    from tfp_bench.verify import verify
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
+    from tfp_bench.board.replay import verify
 
     ck = train(demos, "tfp", tmp_path / "t.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
     base = Session.build("TFP/ObjectSwap-v0", "state", "tfp", ExecutorConfig(), {"checkpoint": str(ck)})
@@ -266,10 +266,10 @@ def test_an_entry_verifies_from_a_retrained_checkpoint(demos, tmp_path):
     import copy
     from dataclasses import replace
 
-    from tfp_bench.checkpoint import save_checkpoint
-    from tfp_bench.evaluation import EvalConfig, evaluate
-    from tfp_bench.validation import validate_results
-    from tfp_bench.verify import VerificationError, verify
+    from tfp_bench.agents.checkpoint import save_checkpoint
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
+    from tfp_bench.board.schema import validate_results
+    from tfp_bench.board.replay import VerificationError, verify
 
     cfg = TrainConfig(steps=2, batch_episodes=1, unroll=2)
     a = train(demos, "tfp", tmp_path / "a.pt", cfg, policy_overrides=TINY)

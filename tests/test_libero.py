@@ -12,7 +12,7 @@ import pytest
 
 import tfp_bench  # noqa: F401  (registers the ids)
 from tfp_bench.envs import expert_rng, make_expert
-from tfp_bench.protocol import TEST_SEED_START
+from tfp_bench.core.seeds import TEST_SEED_START
 
 pytestmark = pytest.mark.libero
 
@@ -150,7 +150,7 @@ def test_the_expert_solves_the_starts_that_need_its_grasp_choices(env_id, task_i
 
 @pytest.mark.slow
 def test_the_oracle_runs_through_the_executor_on_the_suite(tmp_path):
-    from tfp_bench.evaluation import EvalConfig, evaluate
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
 
     cfg = EvalConfig(env_id=OBJECT, agent="oracle", episodes=2, workers=1)
     results = evaluate(cfg, tmp_path / "run")
@@ -202,8 +202,8 @@ def _write_official_hdf5(path, env_id: str, task_id: int, n_success_steps: int =
 
 @pytest.mark.slow
 def test_official_hdf5_demonstrations_convert_and_replay_to_their_outcome(tmp_path):
-    from tfp_bench.dataset import load_dataset
-    from tfp_bench.hdf5_demos import convert_hdf5
+    from tfp_bench.training.dataset import load_dataset
+    from tfp_bench.training.hdf5_demos import convert_hdf5
 
     f = tmp_path / "pick_up_the_alphabet_soup_demo.hdf5"
     _write_official_hdf5(f, OBJECT, 0)
@@ -220,7 +220,7 @@ def test_official_hdf5_demonstrations_convert_and_replay_to_their_outcome(tmp_pa
     assert data.get("chunk").shape[1:] == (10, 7) and bool(data.get("is_init")[0])
     assert meta["instructions"] == ["pick up the alphabet soup and place it in the basket"]
     # and the converted dataset trains
-    from tfp_bench.training import TrainConfig, train
+    from tfp_bench.training.train import TrainConfig, train
     ck = train(tmp_path / "demos", "tfp", tmp_path / "tfp.pt", TrainConfig(steps=2, batch_episodes=2, unroll=2,
                                                                           log_every=1),
                policy_overrides={"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1})
@@ -230,7 +230,7 @@ def test_official_hdf5_demonstrations_convert_and_replay_to_their_outcome(tmp_pa
 def test_hdf5_files_that_are_not_libero_demos_are_refused_clearly(tmp_path):
     import h5py
 
-    from tfp_bench.hdf5_demos import convert_hdf5
+    from tfp_bench.training.hdf5_demos import convert_hdf5
 
     with pytest.raises(ValueError, match=r"no such file \(expected a LIBERO demonstration HDF5 file\)"):
         convert_hdf5([tmp_path / "missing.hdf5"], OBJECT, tmp_path / "out")

@@ -15,7 +15,7 @@ from tfp_bench.envs.libero import distractors
 from tfp_bench.envs.libero.geometry import body_aabb
 from tfp_bench.envs.libero.suites import libero_modules, suite_tasks
 from tfp_bench.envs.perturbation import LAYOUT_KINDS, Perturbation, draw
-from tfp_bench.protocol import TEST_SEED_START
+from tfp_bench.core.seeds import TEST_SEED_START
 
 pytestmark = pytest.mark.libero
 

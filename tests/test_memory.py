@@ -154,7 +154,7 @@ def test_step_mode_equals_sequence_mode(agent):
 
 @pytest.mark.parametrize("agent", STATEFUL)
 def test_step_by_step_equals_the_batched_training_unroll(agent):
-    from tfp_bench.training import _unroll
+    from tfp_bench.training.train import _unroll
 
     p = _policy(agent, 6, 5)
 

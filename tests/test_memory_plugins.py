@@ -61,11 +61,11 @@ leaky = "leaky_memory:LeakyMemory"
 SCRIPT = '''
 import json, sys
 from pathlib import Path
-from tfp_bench.dataset import collect
-from tfp_bench.evaluation import EvalConfig, evaluate
-from tfp_bench.leaderboard import submit
-from tfp_bench.training import TrainConfig, train
-from tfp_bench.agent import learned_agent_names
+from tfp_bench.training.dataset import collect
+from tfp_bench.harness.evaluation import EvalConfig, evaluate
+from tfp_bench.board.leaderboard import submit
+from tfp_bench.training.train import TrainConfig, train
+from tfp_bench.agents.registry import learned_agent_names
 
 root = Path(sys.argv[1])
 name = sys.argv[2]
@@ -111,7 +111,7 @@ def test_an_installed_memory_trains_evaluates_and_is_submitted_by_its_entry_poin
     entry = json.loads(open(res["entry"]).read())
     assert entry["agent"]["config"]["policy"]["memory"] == "leaky"
     # the trace holds the plugin's own gates
-    trace = _python(path, "-c", "import sys; from tfp_bench.memory_trace import load_traces; "
+    trace = _python(path, "-c", "import sys; from tfp_bench.harness.memory_trace import load_traces; "
                     "t = load_traces(sys.argv[1])[0]; print(t.get('g').shape[1], t.get('tau') is not None)",
                     str(tmp / "run-leaky"))
     assert trace.stdout.split() == ["16", "True"], trace.stderr[-2000:]

@@ -7,11 +7,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tfp_bench.agent import AgentContext, make_agent
+from tfp_bench.agents.base import AgentContext
+from tfp_bench.agents.registry import make_agent
 from tfp_bench.agents.intercept import reach_chunk
 from tfp_bench.envs.occluded_intercept import COVER_Y0, PUCK_RADIUS, InterceptTiming
-from tfp_bench.executor import SCHEDULES, ExecutorConfig
-from tfp_bench.harness import Session
+from tfp_bench.harness.executor import SCHEDULES, ExecutorConfig
+from tfp_bench.harness.session import Session
 
 pytestmark = pytest.mark.mujoco
 
@@ -119,9 +120,9 @@ def test_references_refuse_other_tasks_and_replay_a_seed():
 
 
 def test_its_demos_are_collected_under_every_schedule_in_turn(tmp_path):
-    from tfp_bench.dataset import collect, load_dataset
+    from tfp_bench.training.dataset import collect, load_dataset
     from tfp_bench.envs import task_spec
-    from tfp_bench.executor import demo_schedules
+    from tfp_bench.harness.executor import demo_schedules
 
     assert task_spec(ENV_ID).demo_schedule == "mixed"
     meta = collect(ENV_ID, 4, tmp_path / "demos", executor=ExecutorConfig(),

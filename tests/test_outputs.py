@@ -70,7 +70,7 @@ def test_out_at_or_under_a_file_fails_before_any_episode(out, tmp_path, monkeypa
 
 @pytest.mark.parametrize("argv,message", [
     (["eval", "--agent", "tests.plugin_agent:NotAnAgent", "--episodes", "1"],
-     "'tests.plugin_agent:NotAnAgent' names NotAnAgent, which is not a subclass of tfp_bench.agent.Agent"),
+     "'tests.plugin_agent:NotAnAgent' names NotAnAgent, which is not a subclass of tfp_bench.agents.base.Agent"),
     (["eval", "--agent", "tests.plugin_agent:SideEffectAgent", "--episodes", "1"],
      "names SideEffectAgent, which is not a subclass"),
     (["eval", "--agent", "oracle", "--checkpoint", "x.pt", "--episodes", "1"],

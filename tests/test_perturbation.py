@@ -224,9 +224,9 @@ def test_numeric_info_carries_the_perturbation_as_numbers():
 
 # ------------------------------------------------------------------ evaluation
 def test_an_evaluation_under_a_perturbation_records_it_per_episode(tmp_path):
-    from tfp_bench.evaluation import EvalConfig, evaluate
-    from tfp_bench.leaderboard import entry_path
-    from tfp_bench.validation import validate_results
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
+    from tfp_bench.board.leaderboard import entry_path
+    from tfp_bench.board.schema import validate_results
 
     cfg = EvalConfig(env_id=SWAP, agent="oracle", episodes=2, perturbation="language:2")
     doc = evaluate(cfg, tmp_path / "run")
@@ -239,7 +239,7 @@ def test_an_evaluation_under_a_perturbation_records_it_per_episode(tmp_path):
     with pytest.raises(ValueError, match="perturbation"):
         evaluate(EvalConfig(env_id=SWAP, agent="oracle", episodes=2, perturbation="language:3"), tmp_path / "run")
     # verify re-runs the entry under its perturbation and finds the same episodes
-    from tfp_bench.verify import verify
+    from tfp_bench.board.replay import verify
 
     assert verify(doc, [doc["seeds"][1]]).mismatches == {}
     broken = json.loads(json.dumps(doc))

@@ -8,7 +8,7 @@ import pytest
 from rich.console import Console
 from rich.progress import Progress
 
-from tfp_bench.progress import LineProgress, make_progress
+from tfp_bench.cli.progress import LineProgress, make_progress
 
 
 def _console() -> tuple[Console, io.StringIO]:

@@ -15,10 +15,10 @@ import time
 import numpy as np
 import pytest
 
-from tfp_bench.evaluation import EpisodeError, EvalConfig, evaluate, load_records
-from tfp_bench.msgpack_numpy import packb, unpackb
-from tfp_bench.protocol import test_seeds as eval_seeds
-from tfp_bench.training import TrainConfig, train
+from tfp_bench.harness.evaluation import EpisodeError, EvalConfig, evaluate, load_records
+from tfp_bench.core.wire import packb, unpackb
+from tfp_bench.core.seeds import test_seeds as eval_seeds
+from tfp_bench.training.train import TrainConfig, train
 
 ENV = "TFP/ObjectSwap-v1"
 TINY = {"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1}
@@ -26,7 +26,7 @@ TINY = {"d_h": 16, "d_x": 16, "enc_hidden": 16, "dec_width": 16, "dec_blocks": 1
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    from tfp_bench.dataset import collect
+    from tfp_bench.training.dataset import collect
 
     root = tmp_path_factory.mktemp("remote")
     collect(ENV, 2, root / "demos")

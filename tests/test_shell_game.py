@@ -258,11 +258,11 @@ def test_collect_train_and_evaluate_a_memory_agent(tmp_path):
     actions are predicted as they are (no joint-relative chunks)."""
     import torch
 
-    from tfp_bench.checkpoint import load_checkpoint
-    from tfp_bench.dataset import collect
-    from tfp_bench.executor import ExecutorConfig
-    from tfp_bench.harness import Session
-    from tfp_bench.training import TrainConfig, train
+    from tfp_bench.agents.checkpoint import load_checkpoint
+    from tfp_bench.training.dataset import collect
+    from tfp_bench.harness.executor import ExecutorConfig
+    from tfp_bench.harness.session import Session
+    from tfp_bench.training.train import TrainConfig, train
 
     demos = tmp_path / "demos"
     collect(ENV_ID, 2, demos)
@@ -282,7 +282,7 @@ def test_collect_train_and_evaluate_a_memory_agent(tmp_path):
 def test_evaluation_results_do_not_depend_on_workers(tmp_path):
     """Random chunks hit the table and mugs; the results file is the same for 1 or 2
     workers (seed order per worker differs) and for a rerun."""
-    from tfp_bench.evaluation import EvalConfig, evaluate
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
 
     def strip(doc):
         return {k: v for k, v in doc.items() if k != "created"}
@@ -295,7 +295,7 @@ def test_evaluation_results_do_not_depend_on_workers(tmp_path):
 
 @pytest.mark.slow
 def test_oracle_through_the_adaptive_executor(tmp_path):
-    from tfp_bench.evaluation import EvalConfig, evaluate
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
 
     doc = evaluate(EvalConfig(env_id=ENV_ID, agent="oracle", episodes=100, workers=2), tmp_path)
     assert doc["summary"]["successes"] >= 98
@@ -379,7 +379,7 @@ def test_robot_and_layout_perturbations_move_the_start_and_the_mugs_only():
 
 @pytest.mark.slow
 def test_the_oracle_solves_perturbed_robot_and_layout_episodes(tmp_path):
-    from tfp_bench.evaluation import EvalConfig, evaluate
+    from tfp_bench.harness.evaluation import EvalConfig, evaluate
 
     for p in ("robot:5", "layout:5"):
         doc = evaluate(EvalConfig(env_id=ENV_ID, agent="oracle", episodes=6, workers=1, perturbation=p), tmp_path / p)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tfp_bench.stats import difference_interval, wilson_interval
+from tfp_bench.core.stats import difference_interval, wilson_interval
 
 
 @pytest.mark.parametrize("s,n,low,high", [

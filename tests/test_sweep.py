@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tfp_bench.cli import app
-from tfp_bench.sweep import load_spec, merged_tables, parse_spec, plan, run_sweep
+from tfp_bench.pipeline.sweep import load_spec, merged_tables, parse_spec, plan, run_sweep
 
 ENV = "TFP/OccludedIntercept-v0"
 REPO = Path(__file__).resolve().parents[1]
@@ -132,7 +132,7 @@ def committed_jobs() -> set[tuple]:
 
 @pytest.mark.parametrize("path", sorted((REPO / "sweeps").glob("*.toml")), ids=lambda p: p.stem)
 def test_every_committed_spec_names_a_committed_table(path, committed_jobs):
-    from tfp_bench.budgets import get_budget
+    from tfp_bench.core.budgets import get_budget
 
     spec = load_spec(path)
     steps = get_budget(spec.budget).steps

@@ -12,8 +12,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from tfp_bench.checkpoint import REQUIRED, load_checkpoint, save_checkpoint, weights_sha256
-from tfp_bench.dataset import load_dataset
+from tfp_bench.agents.checkpoint import REQUIRED, load_checkpoint, save_checkpoint, weights_sha256
+from tfp_bench.training.dataset import load_dataset
 
 
 class _Payload:

@@ -19,10 +19,10 @@ from typing import Any
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from tfp_bench.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, entry_paths,
+from tfp_bench.board.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, entry_paths,
                                    md_cell, render_html, render_markdown, submit)
-from tfp_bench.results import config_hash, summarize
-from tfp_bench.validation import MAX_EPISODES, validate_results
+from tfp_bench.harness.results import config_hash, summarize
+from tfp_bench.board.schema import MAX_EPISODES, validate_results
 
 REPO_BOARD = Path(__file__).resolve().parents[1] / "leaderboards"  # the committed entries
 BASES = [json.loads(p.read_text()) for p in entry_paths(REPO_BOARD)]

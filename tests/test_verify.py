@@ -10,8 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from tfp_bench.cli import app
-from tfp_bench.results import config_hash
-from tfp_bench.verify import VerificationError, draw_seeds, load_document, verify
+from tfp_bench.harness.results import config_hash
+from tfp_bench.board.replay import VerificationError, draw_seeds, load_document, verify
 
 REPO = Path(__file__).resolve().parents[1]
 SWAP = REPO / "leaderboards/state/TFP_ObjectSwap-v0"

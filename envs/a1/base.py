@@ -22,21 +22,20 @@ import weakref
 from dataclasses import dataclass
 from typing import Any
 
-from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
 from ..inputs import check_options, check_seed, is_int
+from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
+from ..perturbation.mujoco_edits import ModelEdits
 from ..registry import SIMULATORS
 from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, encode_events, failure_code,
                       instruction_entry, instruction_entry_space, validate_box_action)
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
 from .ee_control import CONTROL_MODES, EEController, ee_action_space, tcp_yaw
-from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
-from ..perturbation.mujoco_edits import ModelEdits
 from .scene import FRONT_CAMERA_TARGET, HOME_QPOS, build_scene_xml
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["mujoco"].obs_modes

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..motion import min_jerk
-from .base import A1TaskEnv, N_ARM
+from .base import N_ARM, A1TaskEnv
 from .ee_control import hold_command, servo_stiffness, tcp_yaw
 from .ik import ArmIK, down_rotation
 from .scene import HOME_QPOS

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from tfp_bench.protocol import PERTURB_STREAM
+from tfp_bench.core.seeds import PERTURB_STREAM
 
 from .geometry import body_aabb, free_joint
 

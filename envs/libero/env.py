@@ -14,20 +14,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tfp_bench.protocol import TEST_SEED_START, stream
+from tfp_bench.core.seeds import TEST_SEED_START, stream
 
+from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
 from ..inputs import check_options, check_seed, is_int
-from ..registry import SIMULATORS
-from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
-                      instruction_entry, instruction_entry_space, validate_box_action)
 from ..perturbation import EpisodePerturbation, parse_perturbation
 from ..perturbation.mujoco_edits import ModelEdits
+from ..registry import SIMULATORS
+from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code, instruction_entry,
+                      instruction_entry_space, validate_box_action)
 from . import distractors
 from .geometry import body_aabb, free_joint
 from .premise import REST_SPEED

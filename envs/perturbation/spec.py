@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from tfp_bench.protocol import PERTURB_STREAM
+from tfp_bench.core.seeds import PERTURB_STREAM
 
 DIMENSIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "background", "noise", "layout")
 LEVELS: tuple[int, ...] = (1, 2, 3, 4, 5)

@@ -31,15 +31,12 @@ from ..inputs import check_options, check_seed, is_int
 from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
 from ..perturbation.spec import recolour
 from ..registry import SIMULATORS
-from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code,
-                      instruction_entry, instruction_entry_space, validate_box_action)
+from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code, instruction_entry,
+                      instruction_entry_space, validate_box_action)
+from .defaults import CONTROL_MODES, DEFAULT_CONTROL_MODE, INSTRUCTION, REST_QPOS
 from .vulkan import require_vulkan
 
 OBS_MODES: tuple[str, ...] = SIMULATORS["maniskill"].obs_modes
-#: the controller of TFP/ShellGameTouch-v0 and, by default, of the ManiSkill id (task.py)
-DEFAULT_CONTROL_MODE: str = "pd_ee_target_delta_pos"
-CONTROL_MODES: tuple[str, ...] = ("pd_ee_target_delta_pos", "pd_ee_delta_pos", "pd_joint_delta_pos",
-                                  "pd_joint_target_delta_pos")
 CAMERAS = {"base_rgb": "base_camera", "hand_rgb": "hand_camera"}
 STAGES = ("cue", "search", "touched")
 IMAGE_SIZE = 128
@@ -188,7 +185,7 @@ class ShellGameTouchEnv(gym.Env):
         self.config = ShellGameConfig(**config)
         self.obs_mode, self.render_mode = obs_mode, render_mode
         require_vulkan()
-        from .task import INSTRUCTION, ShellGameTouchTask
+        from .task import ShellGameTouchTask  # imports ManiSkill (the maniskill extra)
 
         self.instruction = self._task_instruction = INSTRUCTION
         #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
@@ -275,8 +272,6 @@ class ShellGameTouchEnv(gym.Env):
         (``EpisodePerturbation.robot_start``), until the joints are inside the Panda's
         limits and the TCP, by forward kinematics, at least ``START_CLEARANCE`` above the
         table. ManiSkill's small start noise is added on top, as in a clean episode."""
-        from .task import REST_QPOS
-
         robot = self.task.agent.robot
         if self._kinematics is None:
             links = [link.name for link in robot.get_links()]

@@ -16,7 +16,7 @@ instead, and batched envs keep one scene. A rebuild runs ManiSkill's forced
 
 Defaults as ManiSkill users make it (``gym.make("TFP-ShellGameTouch-v0")``): the
 controller is ``pd_ee_target_delta_pos``, the 4-D end-effector one of
-TFP/ShellGameTouch-v0 (``env.DEFAULT_CONTROL_MODE``; ``control_mode=`` picks another).
+TFP/ShellGameTouch-v0 (``defaults.DEFAULT_CONTROL_MODE``; ``control_mode=`` picks another).
 ``evaluate()`` (ManiSkill's ``info``) holds ManiSkill's ``success`` and ``fail``
 booleans: ``success`` is the task's success condition; ``fail`` means the episode ended
 at a wrong mug: at its last step (step 90, ``MAX_EPISODE_STEPS``) without success and
@@ -48,12 +48,10 @@ from mani_skill.utils.structs.pose import Pose
 
 from ..registry import TASKS
 from . import mug
-from .env import DEFAULT_CONTROL_MODE
+from .defaults import DEFAULT_CONTROL_MODE, INSTRUCTION, REST_QPOS  # noqa: F401  (INSTRUCTION named from here too)
 
 MANISKILL_ID = "TFP-ShellGameTouch-v0"
 MAX_EPISODE_STEPS = TASKS["TFP/ShellGameTouch-v0"].max_episode_steps  # one definition: the task table
-REST_QPOS = np.array([0.0, 0.0, 0.0, -2 * np.pi / 3, 0.0, 2 * np.pi / 3, np.pi / 4, 0.04, 0.04])
-INSTRUCTION = "touch the mug that hides the red ball"
 
 
 def tilted(direction: tuple[float, ...], tilt_deg: float, azimuth_deg: float) -> np.ndarray:

@@ -18,9 +18,9 @@ import numpy as np
 import torch
 
 import tfp_bench  # noqa: F401  (registers the envs)
-from tfp_bench.executor import ExecutorConfig
-from tfp_bench.harness import Session
-from tfp_bench.protocol import test_seeds
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.harness.session import Session
+from tfp_bench.core.seeds import test_seeds
 
 
 def main(agent: str, checkpoint: str, n: int) -> None:

@@ -8,9 +8,16 @@ from pathlib import Path
 
 import typer
 
-from tfp_bench.io import write_json_atomic
+from tfp_bench.agents.checkpoint import load_checkpoint
+from tfp_bench.agents.model import MemoryPolicy
+from tfp_bench.analysis.figures import gain_figure, intervention_figure
+from tfp_bench.analysis.gains import GainConfig, analyze_gains
+from tfp_bench.analysis.intervention import InterventionConfig, analyze_intervention
+from tfp_bench.core.io import write_json_atomic
+from tfp_bench.harness.memory_trace import load_traces
+from tfp_bench.harness.results import file_sha256
 
-from .common import _fail, app, console
+from .common import app, console, fail
 
 analyze_app = typer.Typer(help="mechanistic analyses of recorded runs (evaluate with --record-memory first)",
                           no_args_is_help=True)
@@ -39,10 +46,6 @@ def gains_(runs: list[str] = typer.Argument(..., help="run folders evaluated wit
            out: str = typer.Option("", help="output folder (default <first run>/analysis)")) -> None:
     """Write-gain event alignment: the peak change of the LTC write gain around the env's
     events against a far non-event baseline; writes gains.json and gains.png."""
-    from tfp_bench.figures import gain_figure
-    from tfp_bench.gains import GainConfig, analyze_gains
-    from tfp_bench.memory_trace import load_traces
-
     try:
         cfg = GainConfig(window=window, exclude=exclude, bootstrap=bootstrap)
         traces = [t for r in runs for t in load_traces(r, successful_only=not all_episodes)]
@@ -51,7 +54,7 @@ def gains_(runs: list[str] = typer.Argument(..., help="run folders evaluated wit
                              "rollouts too")
         result = analyze_gains(traces, cfg)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     labels = sorted({_run_label(Path(r)) for r in runs})
     result = {"runs": [str(r) for r in runs], "label": "; ".join(labels), **result}
     dest = _out_dir(out, runs)
@@ -80,13 +83,6 @@ def intervention_(run: str = typer.Argument(..., help="a run folder evaluated wi
                   out: str = typer.Option("", help="output folder (default <run>/analysis)")) -> None:
     """Same-observation hidden-state intervention: decode one observation with the beliefs
     of consecutive queries and the same noise; writes intervention.json and .png."""
-    from tfp_bench.checkpoint import load_checkpoint
-    from tfp_bench.agents.model import MemoryPolicy
-    from tfp_bench.figures import intervention_figure
-    from tfp_bench.intervention import InterventionConfig, analyze_intervention
-    from tfp_bench.memory_trace import load_traces
-    from tfp_bench.results import file_sha256
-
     try:
         cfg = InterventionConfig(timesteps=timesteps, noise_seed=noise_seed)
         traces = load_traces(run)
@@ -109,9 +105,9 @@ def intervention_(run: str = typer.Argument(..., help="a run folder evaluated wi
         policy = MemoryPolicy.from_checkpoint(load_checkpoint(ck_path)).eval()
         result = analyze_intervention(policy, trace, cfg)
     except OSError as exc:
-        _fail(f"{exc}; give the weights with --checkpoint")
+        fail(f"{exc}; give the weights with --checkpoint")
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     label = _run_label(Path(run))
     result = {"run": str(run), "label": label, **result}
     dest = _out_dir(out, [run])

@@ -7,18 +7,22 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from tfp_bench.progress import make_progress
+from tfp_bench.board.compare import comparison_table, load_results, pooled_table
+from tfp_bench.board.failure_table import failure_table
+from tfp_bench.board.leaderboard import SubmissionError, entry_paths, record_verified, render, submit
+from tfp_bench.board.replay import VerificationError, draw_seeds, load_document, verify
+from tfp_bench.cli.progress import make_progress
+from tfp_bench.harness.results import file_sha256
+from tfp_bench.pipeline.sweep import collect_needed, load_spec, merged_tables, plan, run_sweep
 
 from . import common
-from .common import _fail, _leaderboard_root, app, console
+from .common import app, console, fail, leaderboard_root
 
 
 @app.command("leaderboard")
 def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default ./leaderboards)")) -> None:
     """Render LEADERBOARD.md and index.html of a leaderboard folder from its entries."""
-    from tfp_bench.leaderboard import render
-
-    md_path, html_path = render(_leaderboard_root(root, must_exist=True))
+    md_path, html_path = render(leaderboard_root(root, must_exist=True))
     console.print(f"rendered {md_path} and {html_path}")
 
 
@@ -30,14 +34,11 @@ def compare_(results: list[str] = typer.Argument(..., help="results.json files o
              failures: bool = typer.Option(False, "--failures", help="the failure-tag table instead (failed "
                                            "episodes by Stage / Repeat / Target / Exec, as the paper's)")) -> None:
     """Print a markdown table: success, Wilson 95% CI, difference to a baseline, failure tags."""
-    from tfp_bench.compare import comparison_table, load_results, pooled_table
-    from tfp_bench.failures import failure_table
-
     try:
         docs = load_results(results)
         print(failure_table(docs) if failures else (pooled_table if pool else comparison_table)(docs, baseline))
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
 
 
 @app.command("submit")
@@ -47,9 +48,7 @@ def submit_(results: str = typer.Argument(..., help="path of a results.json"),
             allow_dirty: bool = typer.Option(False, help="accept a file evaluated from a modified (dirty) tree; "
                                              "the leaderboard flags it")) -> None:
     """Validate a results file and add it to the leaderboard (every problem is listed)."""
-    from tfp_bench.leaderboard import SubmissionError, render, submit
-
-    dest_root = _leaderboard_root(root, must_exist=False)
+    dest_root = leaderboard_root(root, must_exist=False)
     try:
         dest = submit(results, dest_root, replace=replace, allow_dirty=allow_dirty)
     except SubmissionError as exc:
@@ -74,7 +73,6 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
     """Re-run seeds of a results file with its agent and checkpoint; exit 1 if any episode differs."""
     import secrets
 
-    from tfp_bench.verify import VerificationError, draw_seeds, load_document, verify
 
     try:
         doc = load_document(results)
@@ -90,7 +88,7 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
                             on_episode=lambda s, same: prog.update(task, advance=1, status=f"{s}: "
                                                                    f"{'same' if same else 'DIFFERENT'}"))
     except (VerificationError, ValueError) as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if not report.ok:
         console.print(f"[red]not verified:[/red] {len(report.mismatches)} of {len(chosen)} episodes differ")
         for s, diff in report.mismatches.items():
@@ -103,7 +101,7 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
     commit = report.commit.get("git_commit") or "unknown commit"
     console.print(f"[green]verified:[/green] {len(chosen)} of {len(chosen)} episodes identical at {commit[:8]}"
                   + (" (dirty tree)" if report.commit.get("git_dirty") else ""))
-    _record_verified(Path(results), _leaderboard_root(root, must_exist=False) if root else common.OUT.leaderboards,
+    _record_verified(Path(results), leaderboard_root(root, must_exist=False) if root else common.OUT.leaderboards,
                      report)
 
 
@@ -111,8 +109,6 @@ def _record_verified(path: Path, root: Path, report) -> None:
     """Mark the entry verified when ``path`` is an entry of the leaderboard at ``root``."""
     import datetime as _dt
 
-    from tfp_bench.leaderboard import entry_paths, record_verified, render
-    from tfp_bench.results import file_sha256
 
     if not root.is_dir() or path.resolve() not in {p.resolve() for p in entry_paths(root)}:
         return
@@ -128,7 +124,7 @@ def _record_verified(path: Path, root: Path, report) -> None:
 
 
 @app.command("sweep")
-def sweep_(spec: str = typer.Argument(..., help="a sweep spec (.toml or .json; see sweeps/ and tfp_bench/sweep.py)"),
+def sweep_(spec: str = typer.Argument(..., help="a sweep spec (.toml or .json; see sweeps/ and tfp_bench/pipeline/sweep.py)"),
            backend: str = typer.Option("local", help="local (processes on this machine) | ray"),
            jobs: int = typer.Option(2, min=1, help="jobs side by side (local processes, or Ray CPUs when it starts "
                                     "Ray itself)"),
@@ -141,8 +137,6 @@ def sweep_(spec: str = typer.Argument(..., help="a sweep spec (.toml or .json; s
            ) -> None:
     """Run a sweep (agents x envs x training seeds x schedules x perturbations): each job
     collect -> train -> eval -> submit, resumable; then one merged comparison table."""
-    from tfp_bench.sweep import collect_needed, load_spec, merged_tables, plan, run_sweep
-
     try:
         s = load_spec(spec)
         if dry_run:
@@ -159,7 +153,7 @@ def sweep_(spec: str = typer.Argument(..., help="a sweep spec (.toml or .json; s
         if results:
             print(merged_tables(results, baseline))
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if failed:
         console.print(f"[red]{len(failed)} job(s) failed:[/red] {escape(', '.join(failed))}; their logs are in "
                       f"{common.OUT.runs / 'sweep-logs'}; run the same sweep again to retry them")

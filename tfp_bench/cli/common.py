@@ -4,32 +4,31 @@ the options, and the checks that make a wrong argument fail before any work star
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from tfp_bench.budgets import BUDGET_HELP
-from tfp_bench.evaluation import EvalConfig
-from tfp_bench.executor import SCHEDULES, ExecutorConfig
-from tfp_bench.outputs import Outputs, check_writable_dir
-from tfp_bench.train_config import TrainConfig
+from tfp_bench.core.budgets import BUDGET_HELP, DEFAULT_BUDGET
+from tfp_bench.core.schedules import SCHEDULES
+from tfp_bench.envs.perturbation import DIMENSIONS
+from tfp_bench.harness.eval_config import EvalConfig
+from tfp_bench.harness.executor import ExecutorConfig
+from tfp_bench.pipeline.outputs import Outputs, check_writable_dir
+from tfp_bench.pipeline.spec import DEFAULT_ENV
+from tfp_bench.training.config import TrainConfig
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="tfp-bench: memory-dependent manipulation benchmarks.")
 console = Console()
 
-#: what a command runs on when no --env is given: the task where a belief in physical time
-#: is what succeeds under irregular queries, so that `tfp-bench run --agent tfp` on its
-#: defaults shows memory at work in minutes (README: what to expect)
-DEFAULT_ENV = "TFP/OccludedIntercept-v0"
 OUT = Outputs()  # set by the --outputs option of every invocation (see ``outputs.py``)
 # the CLI's defaults are the config dataclasses' defaults (one place for each)
 EXEC = ExecutorConfig()
 TRAIN = TrainConfig()
-EVAL_EPISODES = EvalConfig.__dataclass_fields__["episodes"].default
-DEFAULT_BUDGET = "standard"
+EVAL_EPISODES = EvalConfig.episodes
 
 
 @app.callback()
@@ -42,19 +41,13 @@ def main(outputs: str = typer.Option(".", "--outputs", envvar="TFP_BENCH_OUTPUTS
     OUT = Outputs(Path(outputs))
 
 
-def _fail(msg: str) -> None:
+def fail(msg: str) -> NoReturn:
+    """Print ``msg`` as an error and exit with status 2 (a wrong argument)."""
     console.print(f"[red]error:[/red] {escape(msg)}")
     raise typer.Exit(2)
 
 
-def _executor(schedule: str, horizon: int = EXEC.horizon, e_min: int = EXEC.e_min) -> ExecutorConfig:
-    try:
-        return ExecutorConfig(schedule=schedule, horizon=horizon, e_min=e_min)
-    except ValueError as exc:
-        _fail(str(exc))
-
-
-def _results_table(doc: dict) -> Table:
+def results_table(doc: dict) -> Table:
     s = doc["summary"]
     table = Table(title=f"{doc['agent']['name']} on {doc['env']['id']} ({doc['track']} track)")
     for col in ("episodes", "success", "rate %", "Wilson 95% CI %", "executor", "mean dt (s)", "failures"):
@@ -69,51 +62,6 @@ def _results_table(doc: dict) -> Table:
                   doc["executor"]["schedule"], f"{dt:.3f}",
                   ", ".join(f"{k}: {v}" for k, v in sorted(tags.items())) or "-")
     return table
-
-
-def _is_learned(agent: str) -> bool:
-    from tfp_bench.agent import is_learned
-
-    return is_learned(agent)
-
-
-def _run_dir(agent: str, env_id: str, track: str, schedule: str, budget: str = DEFAULT_BUDGET,
-             train_seed: int = TRAIN.seed, noise_scale: float | None = None, perturbation: str | None = None,
-             outputs: Outputs | None = None) -> Path:
-    """The run folder ``run``/``eval`` use by default, under ``outputs`` (default: this
-    invocation's ``--outputs``)."""
-    training = None
-    if _is_learned(agent):
-        training = f"{budget}__seed{train_seed}" + ("" if noise_scale is None else f"__noise{noise_scale:g}")
-    path = (outputs or OUT).run_dir(agent, env_id, track, schedule, training)
-    return path if perturbation is None else path.with_name(f"{path.name}__{perturbation.replace(':', '-')}")
-
-
-def _agent_options(agent: str, checkpoint: str, budget: str | None, train_seed: int,
-                   noise_scale: float | None = None) -> dict:
-    """What an agent is given to find its weights (and, for a learned agent, its sampling
-    noise scale); a flag the agent has no use for is an error, not silently ignored."""
-    from tfp_bench.agent import check_agent_class, resolve_agent
-
-    try:
-        cls = check_agent_class(agent, resolve_agent(agent))
-    except ValueError as exc:
-        _fail(str(exc))
-    if checkpoint and not cls.uses_checkpoint:
-        _fail(f"--checkpoint given, but agent {agent!r} loads no checkpoint (its class sets uses_checkpoint = False)")
-    if not _is_learned(agent):
-        if budget is not None or train_seed != TRAIN.seed:
-            _fail(f"--budget/--train-seed given, but agent {agent!r} is not a built-in learned agent "
-                  "(they name the checkpoint `tfp-bench train` wrote)")
-        if noise_scale is not None:
-            _fail(f"--noise-scale given, but agent {agent!r} is not a built-in learned agent (it scales their "
-                  "flow sampling noise)")
-        return {"checkpoint": checkpoint} if checkpoint else {}
-    extra = {} if noise_scale is None else {"noise_scale": float(noise_scale)}
-    if checkpoint:
-        return {"checkpoint": checkpoint, **extra}
-    return {"budget": budget or DEFAULT_BUDGET, "train_seed": train_seed, "checkpoint_dir": str(OUT.checkpoints),
-            **extra}
 
 
 EnvOpt = typer.Option(DEFAULT_ENV, "--env", help="environment id (see `tfp-bench list`)")
@@ -132,39 +80,22 @@ MemoryOpt = typer.Option("", "--memory", help="a memory from another package, pa
 RecordMemoryOpt = typer.Option(False, "--record-memory", help="write each episode's memory trace (belief, gates, "
                                "the env's privileged events) into the run folder, for `tfp-bench analyze`")
 VideoOpt = typer.Option(0, "--video", min=0, help="film the first N test episodes into <run folder>/videos/<seed>.mp4")
-PerturbOpt = typer.Option([], "--perturb", help="run under a perturbation DIM:LEVEL (DIM: camera | robot | "
-                          "language | light | background | noise | layout; LEVEL 1-5); repeat it, or give a comma "
+PerturbOpt = typer.Option([], "--perturb", help=f"run under a perturbation DIM:LEVEL (DIM: {' | '.join(DIMENSIONS)}; "
+                          "LEVEL 1-5; `tfp-bench describe` says which a task takes); repeat it, or give a comma "
                           "list, for a sweep (one run each)")
 
 
 
-def _leaderboard_root(root: str, must_exist: bool) -> Path:
+def leaderboard_root(root: str, must_exist: bool) -> Path:
     """The leaderboard folder: ``root``, or ``leaderboards`` under the outputs base."""
     path = Path(root) if root else OUT.leaderboards
     if path.exists() and not path.is_dir():
-        _fail(f"leaderboard folder {path} is a file; give a folder (--root / --leaderboard-dir)")
+        fail(f"leaderboard folder {path} is a file; give a folder (--root / --leaderboard-dir)")
     if must_exist and not path.is_dir():
-        _fail(f"no leaderboard folder at {path}: run in a folder that has leaderboards/ (the repository), "
+        fail(f"no leaderboard folder at {path}: run in a folder that has leaderboards/ (the repository), "
               "or pass --root DIR")
     try:
         check_writable_dir(path, "leaderboard folder")
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     return path
-
-
-def _agent_or_memory(agent: str, memory: str, default: str = "") -> str:
-    """The agent a command runs: ``--agent``, or the learned agent of ``--memory``'s target."""
-    if not memory:
-        if not agent:
-            _fail("give --agent NAME (see `tfp-bench list`) or --memory package.module:Class")
-        return agent
-    if agent and agent != default:
-        _fail(f"give --agent or --memory, not both (got --agent {agent!r} and --memory {memory!r})")
-    from tfp_bench.agents.memory import spec_from_target
-
-    try:
-        spec_from_target(memory)
-    except ValueError as exc:
-        _fail(f"--memory: {exc}")
-    return memory

@@ -1,0 +1,384 @@
+"""The leaderboard: submitted results files under ``leaderboards/<track>/<env>/``, rendered
+to ``leaderboards/LEADERBOARD.md`` and a static ``leaderboards/index.html`` (bar chart of
+success with Wilson 95% error bars). Numbers from the paper are shown as separate
+"reported" rows from ``leaderboards/reported.json``, marked as not run here.
+
+A submission is validated (``tfp_bench.board.schema``), refused over an existing entry unless
+``replace`` (and always when the existing entry is another agent's whose name has the same
+file name), and refused when evaluated from a dirty working tree unless ``allow_dirty``;
+dirty entries are flagged in the tables. An entry file that cannot be read or does not
+validate is skipped, with a warning naming it, so one bad file never stops the rendering.
+Whether a row is privileged comes from the agent (``privileged_of``), not the file.
+
+Re-run checks (``tfp-bench verify``) are recorded in ``verified.json`` beside the entries::
+
+    {"entries": {"<track>/<env>/<file>.json": {"file_sha256": ..., "verified": "<ISO date>",
+                 "commit": "<git commit or null>", "seeds": [...], "episodes": k,
+                 "checkpoint": "file" | "weights" | "recipe" (optional)}}}
+
+and shown as "verified <date> @ <commit8>" for as long as the entry file's bytes keep that sha256
+(", retrained" added where the checkpoint re-run was a retraining: matched by its weights or
+its recipe, ``verify.find_checkpoint``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import html
+import warnings
+from pathlib import Path
+from typing import Any
+
+from tfp_bench.board.entries import (  # noqa: F401
+    DEFAULT_DIR,
+    HEX64,
+    VERIFIED_FILE,
+    Entry,
+    LeaderboardWarning,
+    SubmissionError,
+    entry_path,
+    entry_paths,
+    load_entries,
+    load_entry_files,
+    md_cell,
+    plain_text,
+    read_bytes,
+    read_results,
+    submit,
+    training_label,
+)
+from tfp_bench.board.failure_table import failure_cells, failure_counts
+from tfp_bench.board.page_plots import dt_plot, gains_plot, success_plot
+from tfp_bench.board.robustness import render_robustness_markdown
+from tfp_bench.board.schema import is_count, is_iso_time, matches, or_null, privileged_of, show
+from tfp_bench.core.failures import FAILURE_TAGS
+from tfp_bench.core.io import write_json_atomic, write_text_atomic
+from tfp_bench.harness.executor import SCHEDULES
+
+__all__ = ["DEFAULT_DIR", "VERIFIED_FILE", "Entry", "LeaderboardWarning", "SubmissionError", "entry_path",
+           "entry_paths", "load_entries", "load_entry_files", "load_verified", "md_cell", "privileged_of",
+           "read_results", "record_verified", "render", "render_html", "render_markdown", "submit",
+           "training_label", "verified_mark"]
+
+
+# ------------------------------------------------------------------ verified marks
+_VERIFIED_CHECKS = {
+    "file_sha256": (matches(HEX64), "64 hex digits"),
+    "verified": (is_iso_time, "an ISO 8601 date (e.g. 2026-12-14)"),
+    "commit": (or_null(lambda v: isinstance(v, str) and 0 < len(v) <= 64), "a git commit string or null"),
+    "seeds": (lambda v: isinstance(v, list) and all(map(is_count, v)), "an array of seeds"),
+    "episodes": (is_count, "a non-negative integer"),
+}
+#: how the re-run's checkpoint was matched to the entry (absent from older records)
+CHECKPOINT_MATCHES: tuple[str, ...] = ("file", "weights", "recipe")
+
+
+def _record_problems(record: Any) -> list[str]:
+    """Problems of one verified record."""
+    if not isinstance(record, dict):
+        return [f"expected an object, got {show(record)}"]
+    out = []
+    for key, (check, expected) in _VERIFIED_CHECKS.items():
+        if key not in record:
+            out.append(f"{key}: missing")
+        elif not check(record[key]):
+            out.append(f"{key}: expected {expected}, got {show(record[key])}")
+    if "checkpoint" in record and record["checkpoint"] not in CHECKPOINT_MATCHES:
+        out.append(f"checkpoint: expected one of {', '.join(CHECKPOINT_MATCHES)}, got {show(record['checkpoint'])}")
+    return out
+
+
+def _read_verified(root: Path) -> dict[str, Any]:
+    """The ``entries`` object of ``verified.json`` ({} when there is none); ValueError when
+    the file exists but is unreadable or has another shape."""
+    path = Path(root) / VERIFIED_FILE
+    if not path.exists():
+        return {}
+    try:
+        doc = read_results(path)
+    except SubmissionError as exc:
+        raise ValueError(f"{path}: {exc.problems[0]}") from exc
+    entries = doc.get("entries") if isinstance(doc, dict) else None
+    if not isinstance(entries, dict):
+        raise ValueError(f"{path}: expected an object with an 'entries' object, got {show(doc)}")
+    return entries
+
+
+def load_verified(root: Path = DEFAULT_DIR) -> dict[str, dict[str, Any]]:
+    """Entry path (relative to ``root``, posix) -> its verified record. Tolerant: a missing
+    file is empty; an unreadable one is empty with a warning; a malformed record is skipped
+    with a warning."""
+    try:
+        entries = _read_verified(root)
+    except ValueError as exc:
+        warnings.warn(f"verified marks ignored: {exc}", LeaderboardWarning, stacklevel=2)
+        return {}
+    out = {}
+    for key, record in entries.items():
+        problems = _record_problems(record)
+        if problems:
+            warnings.warn(f"verified mark of {key!r} ignored: {problems[0]}", LeaderboardWarning, stacklevel=2)
+            continue
+        out[key] = record
+    return out
+
+
+def _entry_key(root: Path, entry: str | Path) -> str:
+    """The posix path of an entry file relative to ``root``; ``entry`` is absolute, relative
+    to the working directory, or relative to ``root``. ValueError unless it is an entry file."""
+    root_abs = Path(root).resolve()
+    candidates = [Path(entry)] if Path(entry).is_absolute() else [Path(entry), Path(root) / entry]
+    for cand in candidates:
+        try:
+            rel = cand.resolve().relative_to(root_abs)
+        except ValueError:
+            continue
+        if cand.resolve() in {p.resolve() for p in entry_paths(root)}:
+            return rel.as_posix()
+    raise ValueError(f"expected an entry file under {root}/<track>/<env>/, got {str(entry)!r}")
+
+
+def record_verified(root: Path, entry_path: str | Path, record: dict[str, Any]) -> Path:
+    """Record a successful re-run check of an entry in ``<root>/verified.json`` (written
+    atomically); returns that path. ValueError when the record is malformed, its
+    ``file_sha256`` is not the entry file's current one, or the existing file is unreadable
+    (it is not overwritten then)."""
+    problems = _record_problems(record)
+    if problems:
+        raise ValueError("verified record: " + "; ".join(problems))
+    key = _entry_key(Path(root), entry_path)
+    current = hashlib.sha256(read_bytes(Path(root) / key)).hexdigest()
+    if record["file_sha256"] != current:
+        raise ValueError(f"verified record: file_sha256 {record['file_sha256']} is not the sha256 of {key} "
+                         f"now ({current}); expected the hash of the file that was verified")
+    entries = dict(_read_verified(Path(root)))
+    entries[key] = dict(record)
+    return write_json_atomic(Path(root) / VERIFIED_FILE, {"entries": entries})
+
+
+def _iso_date(text: str) -> str:
+    """The date part (YYYY-MM-DD) of a validated ISO date or date-time string."""
+    try:
+        return _dt.datetime.fromisoformat(text).date().isoformat()
+    except (TypeError, ValueError):
+        return "?"
+
+
+def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> str | None:
+    """"verified <date> @ <commit8>" (", retrained" where the re-run used a retrained
+    checkpoint) when ``verified`` holds a record of this entry's current bytes; None otherwise."""
+    try:
+        key = entry.path.resolve().relative_to(Path(root).resolve()).as_posix()
+    except ValueError:
+        return None
+    record = verified.get(key)
+    if record is None or record.get("file_sha256") != entry.file_sha256:
+        return None
+    commit = record.get("commit")
+    retrained = ", retrained" if record.get("checkpoint") in ("weights", "recipe") else ""
+    return f"verified {_iso_date(record['verified'])} @ {commit[:8] if isinstance(commit, str) else '?'}{retrained}"
+
+
+# ------------------------------------------------------------------ rows
+def _entry_row(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> dict[str, Any]:
+    """The table row of a valid entry."""
+    doc, s, code = entry.doc, entry.doc["summary"], entry.doc["code"]
+    return {
+        "agent": doc["agent"]["name"], "privileged": privileged_of(doc),
+        "rate": 100 * s["success_rate"], "low": 100 * s["wilson95"][0], "high": 100 * s["wilson95"][1],
+        "episodes": s["episodes"], "executor": doc["executor"]["schedule"],
+        "training": training_label(doc["agent"]["config"]), "date": _iso_date(doc["created"]),
+        "commit": (code["git_commit"] or "?")[:8], "dirty": code["git_dirty"] is True,
+        "verified": verified_mark(entry, verified, root), "reported": False}
+
+
+_REPORTED_KEYS = {"track": str, "env_id": str, "agent": str, "source": str, "rate": (int, float)}
+
+
+def _reported_rows(root: Path) -> list[dict[str, Any]]:
+    """The paper's numbers from ``reported.json`` (absent: none; unreadable: none, with a warning)."""
+    path = root / "reported.json"
+    if not path.exists():
+        return []
+    try:
+        rows = read_results(path).get("rows")
+    except (SubmissionError, AttributeError) as exc:
+        warnings.warn(f"{path} skipped: {exc}", LeaderboardWarning, stacklevel=2)
+        return []
+    out = []
+    for r in rows if isinstance(rows, list) else []:
+        if not (isinstance(r, dict) and all(isinstance(r.get(k), t) for k, t in _REPORTED_KEYS.items())):
+            warnings.warn(f"{path}: row skipped, expected the keys {', '.join(_REPORTED_KEYS)}, got {show(r)}",
+                          LeaderboardWarning, stacklevel=2)
+            continue
+        out.append({"track": r["track"], "env_id": r["env_id"], "agent": r["agent"], "rate": r["rate"],
+                    "low": r.get("low"), "high": r.get("high"), "episodes": r.get("episodes"), "executor": "-",
+                    "training": "-", "date": "-", "commit": "-", "dirty": False, "privileged": False,
+                    "verified": None, "reported": True, "source": r["source"]})
+    return out
+
+
+_SCHEDULE_ORDER = {name: i for i, name in enumerate(sorted(SCHEDULES, key=lambda s: s != "adaptive"))}
+
+
+def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
+    """track -> env id -> rows: measured ones grouped by executor schedule (the protocol's
+    ``adaptive`` first, then ``full``, ``random``, ``jitter``), best first in each group;
+    then reported ones."""
+    out: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    verified = load_verified(root)
+    for entry in load_entry_files(root):
+        out.setdefault(entry.doc["track"], {}).setdefault(entry.doc["env"]["id"], []).append(
+            _entry_row(entry, verified, root))
+    for r in _reported_rows(root):
+        out.setdefault(r.pop("track"), {}).setdefault(r.pop("env_id"), []).append(r)
+    for envs in out.values():
+        for rows in envs.values():
+            rows.sort(key=lambda r: (r["reported"], _SCHEDULE_ORDER.get(r["executor"], len(_SCHEDULE_ORDER)),
+                                     -r["rate"]))
+    return out
+
+
+# ------------------------------------------------------------------ rendering
+def _fmt(v: Any) -> str:
+    return f"{v:.1f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else "-"
+
+
+def _agent_label(r: dict[str, Any]) -> str:
+    """The agent column: the name, with the privileged or reported note."""
+    if r["reported"]:
+        return f"*{md_cell(r['agent'])} (reported: {md_cell(r['source'])})*"
+    return md_cell(r["agent"]) + (" (privileged reference)" if r["privileged"] else "")
+
+
+def _md_row(r: dict[str, Any]) -> str:
+    ci = "-" if r["low"] is None or r["high"] is None else f"[{_fmt(r['low'])}, {_fmt(r['high'])}]"
+    commit = md_cell(r["commit"]) + ("+dirty" if r["dirty"] else "")
+    cells = [_agent_label(r), _fmt(r["rate"]), ci, md_cell(r["episodes"] or "-"), md_cell(r["executor"]),
+             md_cell(r["training"]), md_cell(r["date"]), commit, md_cell(r["verified"] or "-")]
+    return "| " + " | ".join(cells) + " |"
+
+
+def render_markdown(root: Path = DEFAULT_DIR) -> str:
+    lines = ["# tfp-bench leaderboard", "",
+             "Generated by `tfp-bench leaderboard` from the results files in this folder. "
+             "Success in percent with Wilson 95% intervals over the protocol's test seeds. "
+             "Rows marked *reported* are numbers printed in the TFP paper, **not run here** "
+             "(the A1 rows come from a real robot, not this simulation). "
+             "A commit marked *+dirty* was evaluated from a working tree with uncommitted changes; "
+             "*verified* names the date and commit of the last `tfp-bench verify` that re-ran "
+             "seeds of the entry and got the same episodes (*retrained*: with a checkpoint trained again, "
+             "not the recorded file).", ""]
+    for track, envs in sorted(_rows(root).items()):
+        for env_id, rows in sorted(envs.items()):
+            lines += [f"## {md_cell(env_id)} — {md_cell(track)} track", "",
+                      "| agent | success % | 95% CI | episodes | executor | training | date | commit | verified |",
+                      "|---|---|---|---|---|---|---|---|---|"]
+            lines += [_md_row(r) for r in rows]
+            lines.append("")
+
+    return "\n".join(lines + render_failures_markdown(root) + render_robustness_markdown(root))
+
+
+def render_failures_markdown(root: Path = DEFAULT_DIR) -> list[str]:
+    """The failure-tag section: per env and track, each entry's failed episodes by tag
+    (``tfp_bench.board.failure_table``), for the entries that have failed episodes."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for entry in load_entry_files(root):
+        if failure_counts(entry.doc):
+            groups.setdefault((entry.doc["track"], entry.doc["env"]["id"]), []).append(entry.doc)
+    if not groups:
+        return []
+    lines = ["## Failure tags", "",
+             "Failed episodes of each entry by the env's failure tag (Stage: wrong phase or forgotten progress; "
+             "Repeat: a completed subtask repeated; Target: wrong object or placement; Exec: a low-level grasp, "
+             "placement or contact failure), with their share of the failures; the most frequent in bold. "
+             "The TFP paper's real-robot table marks the same four tags.", ""]
+    for (track, env_id), docs in sorted(groups.items()):
+        docs.sort(key=lambda d: (_SCHEDULE_ORDER.get(d["executor"]["schedule"], 9), -d["summary"]["success_rate"],
+                                 d["agent"]["name"]))
+        lines += [f"### {md_cell(env_id)} — {md_cell(track)} track", "",
+                  "| agent | executor | training | success / n | " + " | ".join(FAILURE_TAGS) + " |",
+                  "|---|---|---|---|" + "---|" * len(FAILURE_TAGS)]
+        for d in docs:
+            s = d["summary"]
+            lines.append(f"| {md_cell(d['agent']['name'])} | {md_cell(d['executor']['schedule'])} | "
+                         f"{md_cell(training_label(d['agent']['config']))} | {s['successes']}/{s['episodes']} | "
+                         + " | ".join(failure_cells(d)) + " |")
+        lines.append("")
+    return lines
+
+
+def _plot_label(r: dict[str, Any]) -> str:
+    """A plot's row label (plain text; the plot escapes it): name, then reported /
+    privileged / training / dirty / verified notes; ``$`` escaped from matplotlib's mathtext."""
+    if r["reported"]:
+        text = plain_text(r["agent"]) + " (reported)"
+    else:
+        text = plain_text(r["agent"]) + (" (privileged reference)" if r["privileged"] else "")
+        text += f" [{plain_text(r['training'])}]" if r["training"] != "-" else ""
+        text += " [dirty]" if r["dirty"] else ""
+        text += f" [{plain_text(r['verified'])}]" if r["verified"] else ""
+    return text.replace("$", r"\$")
+
+
+def _figure(i: int, kind: str, svg: str, caption: str) -> str:
+    return (f"<figure class='plot' id='plot-{i}' data-kind='{kind}'>{svg}"
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _gain_results(root: Path) -> list[dict[str, Any]]:
+    """The committed write-gain analyses (``analyses/**/gains.json``), unreadable ones skipped with a warning."""
+    out = []
+    for path in sorted((root / "analyses").glob("**/gains.json")):
+        try:
+            doc = read_results(path)
+            if isinstance(doc, dict) and isinstance(doc.get("curve"), dict) and doc.get("curve_shuffled"):
+                out.append(doc)
+        except SubmissionError as exc:
+            warnings.warn(f"{path} skipped: {exc}", LeaderboardWarning, stacklevel=2)
+    return out
+
+
+def render_html(root: Path = DEFAULT_DIR) -> str:
+    """index.html: the plots of ``tfp_bench.board.page_plots`` (matplotlib, inline SVG), one success
+    plot per env and track, the executor's intervals, the committed gain analyses."""
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>tfp-bench leaderboard</title>",
+             "<style>body{font-family:sans-serif;max-width:900px;margin:2em auto}"
+             "figure{margin:1em 0}figcaption{font-size:small;color:#444}</style></head><body>",
+             "<h1>tfp-bench leaderboard</h1><p>Success (%) with Wilson 95% error bars, coloured by executor "
+             "schedule. Grey bars are numbers reported in the TFP paper, not run here. [dirty]: evaluated from a "
+             "working tree with uncommitted changes; [verified ...]: seeds re-run by tfp-bench verify gave the "
+             "same episodes (retrained: with a checkpoint trained again). LEADERBOARD.md has the tables.</p>"]
+    n = 0
+    for track, envs in sorted(_rows(root).items()):
+        for env_id, rows in sorted(envs.items()):
+            parts.append(f"<h2>{html.escape(plain_text(env_id))} &mdash; {html.escape(plain_text(track))} track</h2>")
+            labelled = [{**r, "label": _plot_label(r)} for r in rows]
+            title = f"{plain_text(env_id)} ({plain_text(track)})".replace("$", r"\$")
+            parts.append(_figure(n, "success", success_plot(labelled, title),
+                                 f"{len(rows)} rows: " + ", ".join(plain_text(r["agent"]) for r in rows)))
+            n += 1
+    dts: dict[str, list[float]] = {}
+    for entry in load_entry_files(root):
+        dts.setdefault(entry.doc["executor"]["schedule"], []).extend(
+            float(e["dt_mean"]) for e in entry.doc["episodes"] if isinstance(e.get("dt_mean"), (int, float)))
+    if any(dts.values()):
+        parts.append("<h2>Executor intervals</h2>")
+        parts.append(_figure(n, "dt", dt_plot({k: v for k, v in dts.items() if v}),
+                             "per-episode mean dt of every measured episode, by executor schedule"))
+        n += 1
+    gains = _gain_results(root)
+    if gains:
+        parts.append("<h2>Write-gain event alignment</h2>")
+        parts.append(_figure(n, "gains", gains_plot(gains), "tfp-bench analyze gains, committed under analyses/"))
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def render(root: Path = DEFAULT_DIR) -> tuple[Path, Path]:
+    """Write LEADERBOARD.md and index.html; return their paths."""
+    md_path = write_text_atomic(root / "LEADERBOARD.md", render_markdown(root) + "\n")
+    html_path = write_text_atomic(root / "index.html", render_html(root) + "\n")
+    return md_path, html_path

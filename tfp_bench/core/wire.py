@@ -1,0 +1,55 @@
+"""msgpack with NumPy arrays, in openpi's wire format (``openpi_client.msgpack_numpy``):
+an array travels as ``{"__ndarray__": True, "data": <bytes>, "dtype": <dtype.str>,
+"shape": [...]}`` and a NumPy scalar as ``{"__npgeneric__": True, "data": <value>,
+"dtype": <dtype.str>}``, so a client written for openpi's policy servers reads what the
+tfp-bench policy server sends. ``PROTOCOL`` names the message protocol spoken over it
+(``tfp_bench.serving.server``).
+
+Example:
+    >>> import numpy as np
+    >>> out = unpackb(packb({"a": np.arange(3, dtype=np.float32), "b": "x"}))
+    >>> out["a"].dtype, out["a"].tolist(), out["b"]
+    (dtype('float32'), [0.0, 1.0, 2.0], 'x')
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgpack
+import numpy as np
+
+#: the policy server's protocol version, sent in its first message
+PROTOCOL = "tfp-bench-policy/1"
+
+
+def _encode(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "OVU":  # object, void and unicode arrays have no fixed byte layout
+            raise TypeError(f"cannot send a NumPy array of dtype {obj.dtype} (numbers and bools only)")
+        return {"__ndarray__": True, "data": np.ascontiguousarray(obj).tobytes(), "dtype": obj.dtype.str,
+                "shape": list(obj.shape)}
+    if isinstance(obj, np.generic):
+        return {"__npgeneric__": True, "data": obj.item(), "dtype": obj.dtype.str}
+    return obj
+
+
+def _decode(obj: dict) -> Any:
+    if obj.get("__ndarray__"):
+        return np.frombuffer(obj["data"], dtype=np.dtype(obj["dtype"])).reshape(obj["shape"]).copy()
+    if obj.get("__npgeneric__"):
+        return np.dtype(obj["dtype"]).type(obj["data"])
+    return obj
+
+
+def packb(obj: Any) -> bytes:
+    """``obj`` (dicts, lists, numbers, strings, NumPy arrays and scalars) as msgpack bytes."""
+    return msgpack.packb(obj, default=_encode, use_bin_type=True)
+
+
+def unpackb(data: bytes) -> Any:
+    """What :func:`packb` packed (ValueError for bytes that are not msgpack)."""
+    try:
+        return msgpack.unpackb(data, object_hook=_decode, raw=False)
+    except (msgpack.UnpackException, ValueError, TypeError) as exc:
+        raise ValueError(f"not a msgpack message ({type(exc).__name__}: {exc})") from exc

@@ -1,0 +1,1 @@
+"""Serving an agent over a websocket (openpi-style msgpack frames)."""
