@@ -3,7 +3,8 @@
 MuJoCo reads ``MUJOCO_GL`` when it is first imported, so this module must run before
 that. It keeps a value the user set, else picks EGL when ``libEGL`` loads, else OSMesa
 when ``libOSMesa`` loads, else leaves the choice to MuJoCo (GLFW needs a display).
-Both EGL (Mesa llvmpipe) and OSMesa give identical pixels here (platform.md).
+Both EGL (Mesa llvmpipe) and OSMesa were found to give identical pixels on the set-up's Debian 12 machine
+(no test checks it).
 """
 
 from __future__ import annotations

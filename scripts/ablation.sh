@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The memory ablation of leaderboards/README.md: every learned agent trained on the same
+# The memory ablation of leaderboards/ablations.md: every learned agent trained on the same
 # demos with the same budget and seed, evaluated on the protocol's 100 test seeds under
 # the adaptive executor, results added to leaderboards/. A sweep (tfp-bench sweep): two
 # jobs side by side, resumable; the committed specs in sweeps/ name the same jobs.

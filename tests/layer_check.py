@@ -37,6 +37,7 @@ class Import:
 
 @dataclass
 class Graph:
+    root: Path = ROOT
     modules: dict[str, Path] = field(default_factory=dict)
     imports: list[Import] = field(default_factory=list)
 
@@ -60,7 +61,7 @@ def package_dirs(root: Path = ROOT) -> dict[str, Path]:
 
 
 def read_graph(root: Path = ROOT) -> Graph:
-    g = Graph()
+    g = Graph(root)
     dirs = package_dirs(root)
     for pkg, folder in dirs.items():
         for path in sorted(folder.glob("*.py")):
@@ -181,7 +182,7 @@ def problems(g: Graph, config: dict) -> list[str]:
     out = []
     for imp in g.imports:
         src, dst = layer_of(imp.source, order), layer_of(imp.target, order)
-        where = f"{g.modules[imp.source].relative_to(ROOT)}:{imp.line}"
+        where = f"{g.modules[imp.source].relative_to(g.root)}:{imp.line}"
         if src is not None and dst is not None and dst < src:
             out.append(f"{where}: {imp.source} (layer {order[src]}) imports {imp.target} from the layer above, "
                        f"{order[dst]}")

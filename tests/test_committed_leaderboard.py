@@ -33,6 +33,7 @@ def test_each_entry_is_where_submit_puts_it(path: Path):
     assert entry_path(json.loads(path.read_text()), DEFAULT_DIR) == path
 
 
+@pytest.mark.slow
 def test_every_entry_renders_and_none_is_skipped():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a skipped entry or unreadable verified.json would warn
@@ -64,6 +65,7 @@ def test_verified_marks_name_entries():
         assert set(load_verified(DEFAULT_DIR)) <= keys
 
 
+@pytest.mark.slow
 def test_rendered_tables_match_the_entries():
     """Fails when an entry was added or edited without `tfp-bench leaderboard`."""
     assert (DEFAULT_DIR / "LEADERBOARD.md").read_text() == render_markdown(DEFAULT_DIR) + "\n"

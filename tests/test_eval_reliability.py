@@ -78,6 +78,7 @@ def _valid_record(seed: int) -> dict:
 
 
 # ------------------------------------------------------------------ 1. no orphans
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_a_killed_run_leaves_no_process_behind_and_resumes(sig, tmp_path):
     out, marker = tmp_path / "run", uuid.uuid4().hex
@@ -165,6 +166,7 @@ def test_sigterm_raises_only_within_the_block_and_an_ignored_sigterm_stays_ignor
 
 
 # ------------------------------------------------------------------ 2. an agent that raises
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_an_agent_that_raises_on_one_seed_costs_only_that_seed(workers, tmp_path, monkeypatch):
     seeds = eval_seeds(12)
@@ -258,6 +260,7 @@ def test_unusable_episode_files_are_set_aside_with_a_warning(tmp_path):
     assert load_records(tmp_path) == {7: good}  # nothing left to warn about
 
 
+@pytest.mark.slow
 def test_a_resumed_run_reruns_set_aside_episodes_and_clears_partial_writes(tmp_path):
     out = tmp_path / "run"
     cfg = EvalConfig(env_id=ENV, agent="random", episodes=3)

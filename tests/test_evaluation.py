@@ -28,6 +28,7 @@ def test_train_and_test_seeds_are_disjoint():
     assert not set(train_seeds(10_000)) & set(eval_seeds(10_000))
 
 
+@pytest.mark.slow
 def test_same_seeds_give_identical_results_and_workers_do_not_matter(tmp_path):
     cfg = EvalConfig(env_id="TFP/ObjectSwap-v0", agent="random", episodes=3)
     a = evaluate(cfg, tmp_path / "a")

@@ -9,10 +9,60 @@ import pytest
 from tfp_bench.envs.a1.expert import min_jerk
 from tfp_bench.envs.object_swap import PAD_NAMES
 
-from .conftest import EXPERT_SEEDS, expert_cases
+from . import conftest
+from .conftest import EXPERT_SEEDS, RolloutCache, expert_cases
 
 CASES = expert_cases()  # (env_id, control_mode) of every distinct A1 env
 SWAP_CASES = [c for c in CASES if "ObjectSwap" in c.values[0]]
+
+
+def test_expert_cases_leave_out_only_the_ids_that_replay_another_ids_episodes():
+    """Every A1 id is covered in both control modes except CountingPickPlace-v1, which is
+    v0 with another default mode and the TCP observed (tests/test_ee_control.py checks that
+    it replays v0's episodes)."""
+    from tfp_bench.envs import TASKS
+    from tfp_bench.envs.a1.ee_control import CONTROL_MODES
+
+    a1 = [s.id for s in TASKS.values() if s.simulator == "mujoco"]
+    expected = {(i, m) for i in a1 if i != "TFP/CountingPickPlace-v1" for m in CONTROL_MODES}
+    got = [tuple(c.values) for c in CASES]
+    assert len(got) == len(set(got)) and set(got) == expected
+    assert "TFP/CountingPickPlace-v0" in a1 and "TFP/CountingPickPlace-v1" in a1
+
+
+def _fake_rollout(env_id, seed, obs_mode="state", control_mode=None):
+    obs = {"objects": np.full((2, 8), seed, np.float32), "instruction": f"seed {seed}"}
+    info = {"success": seed % 2 == 0, "failure_tag": None if seed % 2 == 0 else "dropped",
+            "first_success_step": seed, "in_support": {"red_block": np.True_},
+            "object_poses": {"red_block": np.arange(3.0)}, "events": [(1, 2, "grasp")]}
+    return obs, {**obs, "objects": obs["objects"] + 1}, info
+
+
+def test_the_rollout_cache_rolls_each_episode_out_once_and_reads_it_back_everywhere(tmp_path, monkeypatch):
+    """Episodes are rolled out once per folder, also by another process's cache (a fresh
+    instance here); one another process is rolling out is not taken, the others are; what
+    comes back is what was rolled out, arrays as arrays and the info as JSON."""
+    from filelock import FileLock
+
+    monkeypatch.setattr(conftest, "rollout_expert", _fake_rollout)
+    a = RolloutCache(tmp_path)
+    with FileLock(str(a._path("TFP/X-v0", "ee_delta", 1)) + ".lock"):
+        assert a._get("TFP/X-v0", "ee_delta", 1, wait=False) is None  # someone else's
+        assert a._get("TFP/X-v0", "ee_delta", 0, wait=False) is not None
+    assert a.rolled_out == 1
+    runs = a.episodes("TFP/X-v0", "ee_delta", [0, 1, 2])
+    assert a.rolled_out == 3 and a.episodes("TFP/X-v0", "ee_delta", [0, 1, 2]) == runs
+    b = RolloutCache(tmp_path)
+    again = b.episodes("TFP/X-v0", "ee_delta", [2, 1, 0]) + b.episodes("TFP/X-v0", None, [0])
+    assert b.rolled_out == 1  # only the other control mode's episode
+    for seed, (first, last, info) in zip([2, 1, 0], again):
+        np.testing.assert_array_equal(first["objects"], np.full((2, 8), seed, np.float32))
+        assert last["objects"].dtype == np.float32 and (last["objects"] == seed + 1).all()
+        assert first["instruction"] == last["instruction"] == f"seed {seed}"
+        assert info == {"success": seed % 2 == 0, "failure_tag": None if seed % 2 == 0 else "dropped",
+                        "first_success_step": seed, "in_support": {"red_block": True},
+                        "object_poses": {"red_block": [0.0, 1.0, 2.0]}, "events": [[1, 2, "grasp"]]}
+    assert not list(tmp_path.glob("*.tmp"))
 
 
 def test_min_jerk_profile():

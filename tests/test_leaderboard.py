@@ -261,7 +261,9 @@ def test_md_cell_is_one_inert_cell(text):
 def test_every_rendered_field_is_escaped_even_if_a_bad_entry_got_in(tmp_path, monkeypatch):
     """Defence in depth: with validation switched off, hostile agent name, training mode,
     git commit, dataset hash and date (and reported rows) still render as one inert row each."""
-    monkeypatch.setattr(leaderboard, "validate_results", lambda doc, **kw: [])
+    from tfp_bench.board import entries
+
+    monkeypatch.setattr(entries, "validate_results", lambda doc, **kw: [])  # where entries are read and submitted
     monkeypatch.setattr(leaderboard, "privileged_of", lambda doc: False)
     root = tmp_path / "lb"
     for i, text in enumerate(HOSTILE):
@@ -505,3 +507,50 @@ def test_perturbed_entries_sit_apart_and_render_the_robustness_view(tmp_path):
     bad["episodes"][3]["perturbation"]["level"] = 3
     with pytest.raises(SubmissionError, match="perturbation"):
         submit(put(tmp_path, bad, "bad.json"), root)
+
+
+# ------------------------------------------------------------------ the README's results block
+def _readme_board(tmp_path):
+    """A leaderboard (gru 80, reactive 20 on the same recipe, oracle 100) under tmp_path/leaderboards."""
+    root = tmp_path / "leaderboards"
+    for agent, k, priv in (("gru", 80, False), ("reactive", 20, False), ("oracle", 100, True)):
+        submit(put(tmp_path, make_doc(successes=k, agent=agent, privileged=priv), f"{agent}.json"), root)
+    return root
+
+
+def test_headline_table_is_best_memory_vs_reactive_vs_oracle(tmp_path):
+    root = _readme_board(tmp_path)
+    (root / "tasks").mkdir()
+    (root / "tasks" / "ObjectSwap-v0.md").write_text("# page\n")
+    lines = leaderboard.render_headline(root).splitlines()
+    assert lines[0].startswith("| task | track | best memory agent")
+    assert len(lines) == 3
+    row = lines[2]
+    assert row.startswith("| [`TFP/ObjectSwap-v0`](leaderboards/tasks/ObjectSwap-v0.md) | state | gru 80.0 [")
+    assert "| 20.0 [" in row and "| 100.0 [" in row
+    assert leaderboard.task_page("TFP/LIBERO-Goal-v0") == "tasks/LIBERO.md"
+
+
+def test_render_rewrites_only_the_readme_block_beside_the_folder(tmp_path):
+    root = _readme_board(tmp_path)
+    readme = tmp_path / "README.md"
+    before, after = "# title\n\nintro\n", "\nafter the block\n"
+    readme.write_text(before + leaderboard.README_START + "\nstale\n" + leaderboard.README_END + after)
+    render(root)
+    text = readme.read_text()
+    assert text == (before + leaderboard.README_START + "\n" + leaderboard.render_headline(root) + "\n"
+                    + leaderboard.README_END + after)
+    render(root)
+    assert readme.read_text() == text      # idempotent
+
+
+@pytest.mark.parametrize("content", [None, "# no markers here\n", f"only the end\n{leaderboard.README_END}\n",
+                                     f"{leaderboard.README_END}\nreversed\n{leaderboard.README_START}\n"])
+def test_a_readme_without_both_markers_is_left_alone(tmp_path, content):
+    root = _readme_board(tmp_path)
+    readme = tmp_path / "README.md"
+    if content is not None:
+        readme.write_text(content)
+    assert leaderboard.update_readme(readme, root) is False
+    render(root)
+    assert readme.read_text() == content if content is not None else not readme.exists()

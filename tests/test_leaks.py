@@ -10,8 +10,6 @@ clearly above it (the leak v1 closes), so the check can fail.
 
 from __future__ import annotations
 
-from functools import cache
-
 import numpy as np
 import pytest
 
@@ -19,7 +17,6 @@ from tfp_bench.envs.a1.expert import wrap_quarter_turn, yaw_of_quat
 from tfp_bench.envs.counting_pick_place import ROW_JITTER, ROW_PITCH, ROW_START, YAW_JITTER
 from tfp_bench.envs.object_swap import PLACE_JITTER, BlockPlacement
 
-from .conftest import rollout_expert
 
 pytestmark = pytest.mark.mujoco
 
@@ -102,11 +99,6 @@ def row_blocks(obs) -> np.ndarray:
     return np.c_[rows[:, :2] - slots, [wrap_quarter_turn(yaw_of_quat(r[3:7])) for r in rows]]
 
 
-@cache
-def runs(env_id: str, control_mode: str | None, seeds: range) -> list:
-    return [rollout_expert(env_id, s, control_mode=control_mode) for s in seeds]
-
-
 def _states(episodes) -> tuple[np.ndarray, np.ndarray]:
     return (np.stack([pad_relative(first) for first, _, _ in episodes]),
             np.stack([pad_relative(last) for _, last, _ in episodes]))
@@ -139,9 +131,9 @@ def test_the_classifiers_see_a_difference_in_the_tails_only():
 @pytest.mark.slow
 @pytest.mark.parametrize("control_mode,seeds", [(None, LEAK_SEEDS), ("joint_pos", SUPPORT_SEEDS)],
                          ids=["ee_delta", "joint_pos"])
-def test_object_swap_v1_expert_ends_inside_the_start_support(control_mode, seeds):
+def test_object_swap_v1_expert_ends_inside_the_start_support(control_mode, seeds, expert_runs):
     support = BlockPlacement()
-    episodes = runs("TFP/ObjectSwap-v1", control_mode, seeds)
+    episodes = expert_runs("TFP/ObjectSwap-v1", control_mode, seeds)
     for seed, (first, last, info) in zip(seeds, episodes):
         for name, obs in (("start", first), ("end", last)):
             rel = pad_relative(obs)
@@ -151,15 +143,15 @@ def test_object_swap_v1_expert_ends_inside_the_start_support(control_mode, seeds
 
 
 @pytest.mark.slow
-def test_object_swap_v1_start_and_end_states_cannot_be_told_apart():
-    start, end = _states(runs("TFP/ObjectSwap-v1", None, LEAK_SEEDS))
+def test_object_swap_v1_start_and_end_states_cannot_be_told_apart(expert_runs):
+    start, end = _states(expert_runs("TFP/ObjectSwap-v1", None, LEAK_SEEDS))
     acc = accuracies(start, end)
     assert all(a <= CHANCE_BOUND for a in acc.values()), f"ObjectSwap-v1 start vs end: {acc}"
 
 
 @pytest.mark.slow
-def test_the_same_classifier_catches_the_v0_leak():
-    start, end = _states(runs("TFP/ObjectSwap-v0", None, LEAK_SEEDS))
+def test_the_same_classifier_catches_the_v0_leak(expert_runs):
+    start, end = _states(expert_runs("TFP/ObjectSwap-v0", None, LEAK_SEEDS))
     outside = np.mean(np.abs(end[:, :, :2]).max(axis=(1, 2)) > PLACE_JITTER)
     assert np.abs(start[:, :, :2]).max() <= PLACE_JITTER and outside > 0.1
     acc = accuracies(start, end)
@@ -169,14 +161,14 @@ def test_the_same_classifier_catches_the_v0_leak():
 # ------------------------------------------------------------- CountingPickPlace
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["TFP/CountingPickPlace-v0", "TFP/CountingPickPlace-v1"])
-def test_counting_rows_left_at_the_end_are_fresh_rows(env_id):
+def test_counting_rows_left_at_the_end_are_fresh_rows(env_id, expert_runs):
     """The rows the expert leaves are untouched fresh rows: every block inside a fresh row's
     jitter (+-3 mm along, +-1 cm across, +-0.3 rad), where it stood at the start, and a
     classifier cannot tell their blocks from those of fresh rows of other seeds."""
     import gymnasium as gym
 
     ends = []
-    for seed, (first, last, info) in zip(COUNT_SEEDS, runs(env_id, None, COUNT_SEEDS)):
+    for seed, (first, last, info) in zip(COUNT_SEEDS, expert_runs(env_id, None, COUNT_SEEDS)):
         assert info["success"], (seed, info["failure_tag"])
         end, start = row_blocks(last), row_blocks(first)
         assert len(end) == info["n_supply"] - info["n_target"]

@@ -157,7 +157,8 @@ def test_a_checkpoint_at_its_old_name_is_converted_when_its_budget_matches(demos
     assert not find_checkpoint("gru", "TFP/ObjectSwap-v0", "state", "quick", 1).exists()  # another seed
     new = find_checkpoint("gru", "TFP/ObjectSwap-v0", "state", "quick", 0)
     assert new == default_path("gru", "TFP/ObjectSwap-v0", "state", "quick", 0) and new.exists() and not old.exists()
-    s = Session.build("TFP/ObjectSwap-v0", "state", "gru", ExecutorConfig(), {})  # found by name, loads
+    # found by name (the agent's own look-up, as a policy server makes it), and loads
+    s = Session.build("TFP/ObjectSwap-v0", "state", "gru", ExecutorConfig(), {"budget": "quick"})
     for k, v in ck["state_dict"].items():
         assert torch.equal(s.agent.policy.state_dict()[k], v)
     s.close()
@@ -228,6 +229,7 @@ def test_the_sampling_noise_scale_is_recorded_checked_and_verified(demos, tmp_pa
     assert verify(doc, [doc["episodes"][0]["seed"]], [ck]).ok
 
 
+@pytest.mark.slow
 def test_the_rgb_track_runs_end_to_end_at_the_track_image_size(tmp_path):
     """Demonstrations, training and evaluation on the rgb track all see the track's 64 px
     cameras (not the env's 128 px default), and the policy reads both cameras."""

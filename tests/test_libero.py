@@ -42,6 +42,7 @@ def test_the_four_suites_register_with_their_budgets_and_instructions():
     env.close()
 
 
+@pytest.mark.slow
 def test_seeds_pick_tasks_and_init_states_and_training_seeds_never_run_a_stored_state():
     env = gym.make(SPATIAL)   # the whole suite: the seed picks the task
     _, info = env.reset(seed=TEST_SEED_START + 23)
@@ -64,6 +65,7 @@ def test_seeds_pick_tasks_and_init_states_and_training_seeds_never_run_a_stored_
         gym.make(SPATIAL, image_size=8)
 
 
+@pytest.mark.slow
 def test_a_reset_restores_everything_an_episode_changed():
     """Resets re-pose the scene (hard_reset=False): after another episode the same seed
     gives the same start, bit for bit, as a new env; the caller's global RNG is untouched."""
@@ -87,6 +89,7 @@ def test_a_reset_restores_everything_an_episode_changed():
     used.close()
 
 
+@pytest.mark.slow
 def test_the_start_fixes_restore_the_premise_that_mujoco_3_4_breaks():
     from tfp_bench.envs.libero.premise import check_premise
 
@@ -268,6 +271,7 @@ def test_the_collect_command_converts_hdf5_files_and_says_what_it_needs(tmp_path
     assert r.exit_code != 0 and "no such file" in r.output and "Traceback" not in r.output
 
 
+@pytest.mark.slow
 def test_perturbations_apply_on_the_suite_and_a_clean_reset_undoes_them():
     """One scene, every dimension the suites take: image dimensions leave the state alone
     (camera and noise the wrist camera too), robot moves the arm, language only the

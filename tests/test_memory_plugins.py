@@ -102,6 +102,7 @@ def _python(pythonpath: str, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=600, env=env)
 
 
+@pytest.mark.slow
 def test_an_installed_memory_trains_evaluates_and_is_submitted_by_its_entry_point_name(installed):
     tmp, path = installed
     out = _python(path, "-c", SCRIPT, str(tmp), "leaky")
@@ -119,6 +120,7 @@ def test_an_installed_memory_trains_evaluates_and_is_submitted_by_its_entry_poin
     assert "leaky" in listed.stdout and "h <- a h" in listed.stdout
 
 
+@pytest.mark.slow
 def test_the_same_memory_by_its_target_and_the_memory_flag(installed):
     tmp, path = installed
     target = "leaky_memory:LeakyMemory"

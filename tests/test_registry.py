@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import tfp_bench  # noqa: F401  (registers the envs)
-from tfp_bench.envs import (ENV_IDS, TASKS, TRACKS, TaskSpec, check_obs_mode, expert_rng, make_expert, task_spec,
-                            track_env_kwargs)
+from tfp_bench.envs import TASKS, TRACKS, TaskSpec, check_obs_mode, expert_rng, make_expert, task_spec, track_env_kwargs
+from tfp_bench.envs.a1.base import A1TaskEnv
 from tfp_bench.envs.registry import register_all
 
 from .conftest import task_params
@@ -34,8 +34,20 @@ def _same(a, b) -> bool:
     return np.array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.parametrize("env_id", task_params())
+def test_every_registered_id_makes_its_own_documented_env(env_id):
+    """``gym.make`` of each id gives an env of the row's class whose spec is that id, and
+    the class says what the task needs memory for."""
+    env = _make(env_id)
+    try:
+        assert env.spec.id == env_id
+        assert type(env.unwrapped) is task_spec(env_id).env_class()
+        assert "**Memory Requirement:**" in (inspect.getdoc(type(env.unwrapped)) or "")
+    finally:
+        env.close()
+
+
 def test_the_table_is_what_gymnasium_registered():
-    assert ENV_IDS == tuple(TASKS)
     for spec in TASKS.values():
         reg = gym.spec(spec.id)
         assert reg.entry_point == spec.entry_point and reg.max_episode_steps == spec.max_episode_steps
@@ -134,24 +146,68 @@ def test_expert_acts_inside_the_action_space(env_id):
     env.close()
 
 
+class ReachMarkEnv(A1TaskEnv):
+    """A task defined here: reach above a mark on the table (the new-task test's env).
+
+    **Task Description:** one mark on the table; the arm's tool point must come within
+    5 cm of a point 10 cm above it.
+
+    **Randomizations:** the mark's xy within 3 cm of (0.35, 0).
+
+    **Success Conditions:** the tool point within 5 cm of the point above the mark.
+
+    **Memory Requirement:** none (the mark stays visible).
+    """
+
+    n_fixtures = 1
+
+    def _task_xml(self) -> str:
+        return """<body name="mark" mocap="true" pos="0.35 0 0.0005">
+          <geom name="mark_geom" type="cylinder" size="0.02 0.0005" rgba="1 1 0 1" contype="0" conaffinity="0"/>
+        </body>"""
+
+    def _init_episode(self, rng, options):
+        xy = np.array([0.35, 0.0]) + rng.uniform(-0.03, 0.03, size=2)
+        self.data.mocap_pos[self.model.body_mocapid[self._bid("mark")]] = (xy[0], xy[1], 0.0005)
+        self.mark = np.array([xy[0], xy[1], 0.0])
+        return "reach above the mark"
+
+    def _object_rows(self):
+        return np.zeros((0, 8))
+
+    def _fixture_rows(self):
+        return np.array([[*self.mark, 0.0]])
+
+    def _shift_layout(self, shift):
+        self.shift_body("mark", shift)
+        self.mark[:2] += shift
+
+    def _task_info(self):
+        ok = bool(np.linalg.norm(self.tcp_pose()[:3] - (self.mark + [0, 0, 0.1])) < 0.05)
+        return {"success": ok, "stage": int(ok), "events": [], "failure_tag": None if ok else "Exec",
+                "object_poses": {}}
+
+
 def test_a_new_task_is_one_row(monkeypatch):
-    """The claim CONTRIBUTING makes: a row (here over an existing class and expert) is
-    registered, listed, made, given its expert and its obs modes, with no other edit."""
+    """The claim CONTRIBUTING makes: a new env class (defined in this file) and a row are
+    registered, listed and made with its obs modes and time limit, with no other edit."""
     from typer.testing import CliRunner
 
     from tfp_bench.cli import app, console
 
-    row = TaskSpec("TFP/ObjectSwapShort-v0", "tfp_bench.envs.object_swap:ObjectSwapEnv", 40, "joint_position",
+    row = TaskSpec("TFP/ReachMark-v0", f"{__name__}:ReachMarkEnv", 40, "joint_position",
                    "tfp_bench.envs.object_swap_expert:ObjectSwapExpert", "mujoco")
     monkeypatch.setitem(TASKS, row.id, row)
     try:
         register_all()
-        env = gym.make(row.id)
-        env.reset(seed=0)
-        expert = make_expert(row.id, expert_rng(0))
-        expert.reset(env)
+        env = gym.make(row.id, perturbation="layout:2")
+        assert type(env.unwrapped) is ReachMarkEnv and env.spec.id == row.id
+        obs, info = env.reset(seed=0)
+        assert obs in env.observation_space and obs["instruction"] == "reach above the mark"
+        assert info["perturbation"]["dim"] == "layout"   # the base env's hooks, for nothing but _shift_layout
+        env.action_space.seed(0)
         steps = 0
-        while not any(env.step(expert.act(env))[2:4]):
+        while not any(env.step(env.action_space.sample())[2:4]):
             steps += 1
         assert steps + 1 == 40  # the row's time limit
         env.close()

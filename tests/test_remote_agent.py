@@ -51,6 +51,7 @@ def _stop(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
+@pytest.mark.slow
 def test_a_served_agent_gives_the_episodes_of_the_agent_in_process(checkpoint, tmp_path):
     proc, url = _serve("--agent", "tfp", "--checkpoint", str(checkpoint))
     try:
@@ -67,6 +68,7 @@ def test_a_served_agent_gives_the_episodes_of_the_agent_in_process(checkpoint, t
     assert there["agent"]["weights_sha256"] == here["agent"]["weights_sha256"] is not None
 
 
+@pytest.mark.slow
 def test_a_dropped_server_loses_no_finished_episode(checkpoint, tmp_path):
     proc, url = _serve("--agent", "tfp", "--checkpoint", str(checkpoint))
     out = tmp_path / "run"

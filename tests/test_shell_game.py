@@ -279,6 +279,7 @@ def test_collect_train_and_evaluate_a_memory_agent(tmp_path):
     s.close()
 
 
+@pytest.mark.slow
 def test_evaluation_results_do_not_depend_on_workers(tmp_path):
     """Random chunks hit the table and mugs; the results file is the same for 1 or 2
     workers (seed order per worker differs) and for a rerun."""
@@ -297,12 +298,15 @@ def test_evaluation_results_do_not_depend_on_workers(tmp_path):
 def test_oracle_through_the_adaptive_executor(tmp_path):
     from tfp_bench.harness.evaluation import EvalConfig, evaluate
 
-    doc = evaluate(EvalConfig(env_id=ENV_ID, agent="oracle", episodes=100, workers=2), tmp_path)
-    assert doc["summary"]["successes"] >= 98
+    # 30 episodes, not 100: the expert's own rate is test_expert_succeeds_on_100_seeds's;
+    # this checks that the executor keeps it (at most one failure) and cuts chunks irregularly
+    doc = evaluate(EvalConfig(env_id=ENV_ID, agent="oracle", episodes=30, workers=2), tmp_path)
+    assert doc["summary"]["episodes"] == 30 and doc["summary"]["successes"] >= 29
     cvs = [e["dt_cv"] for e in doc["episodes"]]
-    assert sum(cv > 0 for cv in cvs) >= 90     # irregular query intervals in nearly every episode
+    assert sum(cv > 0 for cv in cvs) >= 27     # irregular query intervals in nearly every episode
 
 
+@pytest.mark.slow
 def test_perturbations_camera_language_and_noise_apply_and_a_clean_reset_undoes_them():
     seed = 1_000_003
     clean = gym.make("TFP/ShellGameTouch-v0", obs_mode="rgb")

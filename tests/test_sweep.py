@@ -57,6 +57,7 @@ def test_a_learned_sweep_plans_collection_then_one_job_per_agent_and_seed(tmp_pa
     assert not any(j.done() for j in jobs)
 
 
+@pytest.mark.slow
 def test_a_local_sweep_runs_resumes_and_merges(tmp_path):
     spec = _spec()
     results, failed = run_sweep(spec, "local", 2, outputs=str(tmp_path), report=lambda m: None)
@@ -71,6 +72,7 @@ def test_a_local_sweep_runs_resumes_and_merges(tmp_path):
     assert (tmp_path / "runs" / "sweep-logs").is_dir() and not failed
 
 
+@pytest.mark.slow
 def test_the_same_sweep_on_a_local_ray_gives_the_same_results(tmp_path):
     try:
         import ray  # noqa: F401
@@ -85,6 +87,7 @@ def test_the_same_sweep_on_a_local_ray_gives_the_same_results(tmp_path):
     assert [strip(p) for p in on_ray] == [strip(p) for p in local]
 
 
+@pytest.mark.slow
 def test_a_failing_job_is_reported_and_the_others_finish(tmp_path, monkeypatch):
     monkeypatch.setenv("TFP_TEST_FAIL_SEED", "1000001")
     monkeypatch.chdir(REPO)  # the failing agent lives in tests/
@@ -95,6 +98,7 @@ def test_a_failing_job_is_reported_and_the_others_finish(tmp_path, monkeypatch):
     assert "FailOnSeed fails on seed 1000001" in " ".join(log.read_text().split())
 
 
+@pytest.mark.slow
 def test_the_command_and_the_committed_specs(tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text(f'agents = ["oracle"]\nenvs = ["{ENV}"]\nepisodes = 2\n')

@@ -158,6 +158,7 @@ def _check_renders(doc: dict[str, Any]) -> None:
 
 @settings(max_examples=2000, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@pytest.mark.slow
 @given(mutated_documents())
 def test_validator_only_returns_problems_and_accepted_files_render(doc):
     problems = validate_results(doc)

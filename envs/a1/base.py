@@ -22,18 +22,17 @@ import weakref
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-from ..inputs import check_options, check_seed, is_int
-from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
+from ..base import TaskEnv
+from ..inputs import is_int
+from ..perturbation import EpisodePerturbation
 from ..perturbation.mujoco_edits import ModelEdits
 from ..registry import SIMULATORS
-from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, encode_events, failure_code,
-                      instruction_entry, instruction_entry_space, validate_box_action)
+from ..spaces import check_choice, encode_events, validate_box_action
 from .arm import ARM_JOINT_LIMITS, FINGER_TRAVEL
 from .ee_control import CONTROL_MODES, EEController, ee_action_space, tcp_yaw
 from .scene import FRONT_CAMERA_TARGET, HOME_QPOS, build_scene_xml
@@ -128,7 +127,7 @@ class A1EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
 
-class A1TaskEnv(gym.Env):
+class A1TaskEnv(TaskEnv):
     """Base class of the A1 tasks (Gymnasium 1.x API): what every A1 task shares.
 
     Robot: a Galaxea-A1-like 6-joint arm built from primitives with the vendor URDF's
@@ -240,13 +239,13 @@ class A1TaskEnv(gym.Env):
     default_control_mode: str = "joint_pos"
     #: observe ``tcp_pose`` (the v1 tasks; v0's observation stays as its entries saw it).
     observe_tcp: bool = False
+    n_joints = N_ARM
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None,
                  image_size: tuple[int, int] = (128, 128), physics_dt: float = 0.0025,
                  control_dt: float = 0.05, instruction: str = "text", info: str = "readable",
                  control_mode: str | None = None, perturbation: Any = None) -> None:
-        self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
-        self.info_mode = check_choice("info", info, INFO_MODES)
+        self._init_contract(instruction, info)
         self.control_mode = check_choice("control_mode", self.default_control_mode if control_mode is None
                                          else control_mode, CONTROL_MODES)
         if obs_mode not in OBS_MODES:
@@ -270,7 +269,7 @@ class A1TaskEnv(gym.Env):
         self._renderer: mujoco.Renderer | None = None
         self._good_qpos = self.data.qpos.copy()
         self._good_qvel = self.data.qvel.copy()
-        self.instruction = ""
+        self._task_text = ""
         self.home_qpos = HOME_QPOS.copy()
         self._elapsed = 0
 
@@ -284,10 +283,7 @@ class A1TaskEnv(gym.Env):
             high = np.concatenate([ARM_JOINT_LIMITS[:, 1], [1.0]]).astype(np.float32)
             self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.observation_space = self._make_observation_space()
-        #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
-        #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
-        self.perturbation = self._check_perturbation(parse_perturbation(perturbation))
-        self._perturbed = EpisodePerturbation.none()
+        self._init_perturbation(perturbation)
         self._edits: ModelEdits | None = None
 
     # ----------------------------------------------------------------- task hooks
@@ -315,12 +311,42 @@ class A1TaskEnv(gym.Env):
         cannot be shifted leaves this raising."""
         raise NotImplementedError
 
-    def _check_perturbation(self, p: Perturbation | None) -> Perturbation | None:
-        """``p``, or ValueError when this task cannot take it."""
-        if p is not None and p.dim == "layout" and type(self)._shift_layout is A1TaskEnv._shift_layout:
-            raise ValueError(f"{type(self).__name__} does not support the layout perturbation (its layout is "
-                             f"part of the task's timing); the other dimensions apply")
-        return p
+    # ------------------------------------------------------- perturbation hooks
+    @classmethod
+    def perturbation_dims(cls) -> tuple[str, ...]:
+        """The dimensions of :class:`TaskEnv`'s hooks, less ``layout`` where the task does
+        not implement :meth:`_shift_layout`."""
+        dims = super().perturbation_dims()
+        if cls._shift_layout is A1TaskEnv._shift_layout:
+            dims = tuple(d for d in dims if d != "layout")
+        return dims
+
+    @classmethod
+    def _refusal_reason(cls, dim: str) -> str:
+        if dim == "layout" and cls._shift_layout is A1TaskEnv._shift_layout:
+            return "its layout is part of the task's timing"
+        return ""
+
+    def _perturb_camera(self, p: EpisodePerturbation) -> None:
+        """The front camera orbited (``ModelEdits``)."""
+        p.record(self._edits.apply(p.params))
+
+    _perturb_light = _perturb_background = _perturb_camera   # the lights, the table's and floor's colours
+
+    def _perturb_robot(self, p: EpisodePerturbation) -> None:
+        """The arm's start joints (and their command) offset, see :meth:`_perturbed_start`."""
+        q0 = self.data.qpos[self._arm_qadr].copy()
+        q, ctrl = self._perturbed_start(q0, p)
+        self.data.qpos[self._arm_qadr] = q
+        self.data.ctrl[:N_ARM] = ctrl
+
+    def _perturb_layout(self, p: EpisodePerturbation) -> None:
+        """Every task body moved by the drawn shift (the task's :meth:`_shift_layout`)."""
+        self._shift_layout(np.asarray(p.params["shift"]))
+
+    def task_instruction(self) -> str:
+        """The instruction the task's :meth:`_init_episode` returned for this episode."""
+        return self._task_text
 
     def _check_options(self, options: dict[str, Any]) -> None:
         """ValueError for a reset option value of the wrong type or out of range, before the
@@ -337,6 +363,11 @@ class A1TaskEnv(gym.Env):
     def _numeric_task_info(self, info: dict[str, Any]) -> dict[str, Any]:
         """``info`` with the task's structured values (dicts, names) in a fixed-shape numeric
         form, for ``info="numeric"``; ``events`` and ``failure_tag`` are the base class's."""
+        return info
+
+    def _numeric_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        info = self._numeric_task_info(info)
+        info["events"] = encode_events(info["events"], self.event_names)
         return info
 
     # ------------------------------------------------------------------- helpers
@@ -431,43 +462,32 @@ class A1TaskEnv(gym.Env):
             h, w = self.config.image_size
             for cam in CAMERAS:
                 d[f"{cam}_rgb"] = spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8)
-        entry = instruction_entry_space(self.instruction_mode)
-        if entry is not None:
-            d["instruction"] = entry
-        return spaces.Dict(d)
+        return spaces.Dict(self._add_instruction_space(d))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         # Every argument is checked before any state changes (envs/inputs.py: one rule for
         # seeds and options across the envs; the task checks its option values).
-        seed = check_seed(seed)
-        options = check_options(options, type(self).__name__, self.valid_options + ("perturbation",))
-        perturbation = self.perturbation
-        if "perturbation" in options:
-            perturbation = self._check_perturbation(parse_perturbation(options.pop("perturbation")))
+        seed, options, perturbation = self._begin_reset(seed, options)
         self._check_options(options)
-        super().reset(seed=seed)
+        self._seed_episode(seed)
         rng = self.np_random
         mujoco.mj_resetData(self.model, self.data)
-        pert = self._perturbed = EpisodePerturbation.draw(perturbation, seed, n_joints=N_ARM)
+        pert = self._draw_perturbation(perturbation, seed)
         if self._edits is None and perturbation is not None:
             self._edits = ModelEdits(self.model, "front", FRONT_CAMERA_TARGET, ("table", "floor"))
         if self._edits is not None:   # every reset starts from the model as built
             self._edits.restore()
-            pert.record(self._edits.apply(pert.params))
         if self.ee_controller is None:
             noise = rng.uniform(-self.config.home_noise, self.config.home_noise, size=N_ARM)
             q0 = ctrl0 = HOME_QPOS + noise
         else:  # the same six draws, unscaled: the home TCP pose (ee_control.py) and its IK
             q0, ctrl0 = self.ee_controller.reset(rng.uniform(-1.0, 1.0, size=N_ARM), HOME_QPOS)
-        if pert.dim == "robot":
-            q0, ctrl0 = self._perturbed_start(q0, pert)
         self.data.qpos[self._arm_qadr] = q0
         self.data.qpos[self._finger_qadr] = FINGER_TRAVEL
         self.data.ctrl[:N_ARM] = ctrl0
         self.data.ctrl[N_ARM:] = FINGER_TRAVEL
-        self.instruction = pert.instruction(self._init_episode(rng, options))
-        if pert.dim == "layout":
-            self._shift_layout(np.asarray(pert.params["shift"]))
+        self._task_text = self._init_episode(rng, options)
+        self._apply_perturbation(pert)   # the hooks above, after the task placed its objects
         mujoco.mj_forward(self.model, self.data)
         for _ in range(self.config.settle_steps):
             mujoco.mj_step(self.model, self.data, nstep=self.config.n_substeps)
@@ -476,10 +496,7 @@ class A1TaskEnv(gym.Env):
         self._elapsed = 0
         self._update_pad_contacts()
         self._after_step()
-        info = self._info(physics_unstable=False)
-        if pert.dim is not None:
-            info["perturbation"] = pert.info(self.info_mode)
-        return self._observation(), info
+        return self._observation(), self._reset_info(self._info(physics_unstable=False))
 
     def _perturbed_start(self, q0: np.ndarray, pert: EpisodePerturbation) -> tuple[np.ndarray, np.ndarray]:
         """The robot perturbation: start joints ``q0`` (6,) offset by the drawn radius along
@@ -535,18 +552,10 @@ class A1TaskEnv(gym.Env):
         info["physics_unstable"] = physics_unstable
         info["elapsed_steps"] = self._elapsed
         info["arm_at_home"] = self.arm_at_home()
-        if self.info_mode == "numeric":
-            info = self._numeric_task_info(info)
-            info["events"] = encode_events(info["events"], self.event_names)
-            info["failure_tag"] = failure_code(info["failure_tag"])
-            check_numeric_info(info, type(self).__name__)
-        return info
+        return self._info_form(info)
 
     def _observation(self) -> dict[str, Any]:
-        obs = self._clean_observation()
-        if "front_rgb" in obs:   # the noise dimension corrupts the static camera only
-            obs["front_rgb"] = self._perturbed.corrupt(obs["front_rgb"])
-        return obs
+        return self._finish_observation(self._clean_observation())
 
     def _clean_observation(self) -> dict[str, Any]:
         obs: dict[str, Any] = {
@@ -563,8 +572,6 @@ class A1TaskEnv(gym.Env):
         if self.obs_mode in ("rgb", "state+rgb"):
             for cam in CAMERAS:
                 obs[f"{cam}_rgb"] = self.render_camera(cam)
-        if self.instruction_mode != "none":
-            obs["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
         return obs
 
     def render_camera(self, camera: str) -> np.ndarray:

@@ -14,19 +14,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from tfp_bench.core.seeds import TEST_SEED_START, stream
 
 from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-from ..inputs import check_options, check_seed, is_int
-from ..perturbation import EpisodePerturbation, parse_perturbation
+from ..base import TaskEnv
+from ..inputs import is_int
+from ..perturbation import EpisodePerturbation
 from ..perturbation.mujoco_edits import ModelEdits
 from ..registry import SIMULATORS
-from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code, instruction_entry,
-                      instruction_entry_space, validate_box_action)
+from ..spaces import validate_box_action
 from . import distractors
 from .geometry import body_aabb, free_joint
 from .premise import REST_SPEED
@@ -170,7 +169,7 @@ def _quat_xyzw_to_axis_angle(q: np.ndarray) -> np.ndarray:
     return np.asarray(q[:3]) * 2.0 * np.arccos(w) / den
 
 
-class LiberoEnv(gym.Env):
+class LiberoEnv(TaskEnv):
     """A LIBERO suite (LIBERO's code, scenes and stored init states), one task per episode.
 
     **Task Description:** LIBERO's tabletop tasks with a Panda arm: each task is a BDDL
@@ -243,13 +242,16 @@ class LiberoEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
     SUITE: str = "spatial"
+    valid_options = ("init_state",)
+    n_joints = 7
+    layout_kinds = LAYOUT_KINDS
+    episode_seed_end = TEST_SEED_START
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
                  info: str = "readable", task_id: int | None = None, image_size: tuple[int, int] = (128, 128),
                  fixes: bool = True, max_task_envs: int = 2, suite: str | None = None,
                  perturbation: Any = None) -> None:
-        self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
-        self.info_mode = check_choice("info", info, INFO_MODES)
+        self._init_contract(instruction, info)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
         if render_mode not in (None, "rgb_array"):
@@ -267,32 +269,25 @@ class LiberoEnv(gym.Env):
         h, w = self.config.image_size
         for key in self.cameras:
             obs[key] = spaces.Box(0, 255, (h, w, 3), np.uint8)
-        entry = instruction_entry_space(self.instruction_mode)
-        if entry is not None:
-            obs["instruction"] = entry
-        self.observation_space = spaces.Dict(obs)
+        self.observation_space = spaces.Dict(self._add_instruction_space(obs))
         self._envs: dict[int, Any] = {}
         #: the scene rebuilt with distractor objects (the last one only)
         self._distracted: _Rebuilt | None = None
         self._current: Any = None          # the LIBERO env of the episode
         self._problems: Any = None         # a temporary folder for the rebuilt BDDL problems
         self._distractors: list[str] = []  # the episode's distractor object names
-        #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
-        #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
-        self.perturbation = parse_perturbation(perturbation)
-        self._perturbed = EpisodePerturbation.none()
+        self._init_perturbation(perturbation)
         self._edits: dict[int, ModelEdits] = {}
-        self._instruction: str | None = None
+        self._episode_edits: ModelEdits | None = None   # the edits of the episode's scene
         self.task: LiberoTask = self.tasks[task_id or 0]
         self.init_state: int = -1
         self.settle_steps = 0
         self._steps = 0
 
     # ------------------------------------------------------------------ API
-    @property
-    def instruction(self) -> str:
-        """The task's language (paraphrased in an episode under the language perturbation)."""
-        return self._instruction or self.task.language
+    def task_instruction(self) -> str:
+        """The task's language (``instruction`` is it, paraphrased under the language perturbation)."""
+        return self.task.language
 
     @property
     def sim_env(self):
@@ -309,22 +304,16 @@ class LiberoEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Options: ``init_state`` (0-49) runs that stored init state of the seed's task.
         ``seed`` is None or an integer in [0, 2**32), as on every tfp-bench env."""
-        seed = check_seed(seed)
-        options = check_options(options, type(self).__name__, ("init_state", "perturbation"))
-        perturbation = self.perturbation
-        if "perturbation" in options:
-            perturbation = parse_perturbation(options["perturbation"])
+        seed, options, perturbation = self._begin_reset(seed, options)
         k_opt = options.get("init_state")
         if k_opt is not None and not (is_int(k_opt) and 0 <= k_opt < INIT_STATES_PER_TASK):
             raise ValueError(f"reset option init_state must be an integer 0-{INIT_STATES_PER_TASK - 1}, got {k_opt!r}")
-        super().reset(seed=seed)
-        if seed is None:
-            seed = int(self.np_random.integers(TEST_SEED_START))
+        seed = self._seed_episode(seed)
         task_id, k = episode_of(seed, self.config.task_id)
         if k_opt is not None:
             k = int(k_opt)
         self.task, self.init_state, self._steps = self.tasks[task_id], (-1 if k is None else k), 0
-        pert = EpisodePerturbation.draw(perturbation, seed, n_joints=7, layout_kinds=LAYOUT_KINDS)
+        pert = self._draw_perturbation(perturbation, seed)
         placer = None
         if pert.params.get("kind") == "distractors":
             placer = np.random.default_rng(pert.params["distractor_seed"])
@@ -353,10 +342,7 @@ class LiberoEnv(gym.Env):
             raw = self._settle(env)
         finally:
             np.random.set_state(saved)
-        info = self._info()
-        if pert.dim is not None:
-            info["perturbation"] = pert.info(self.info_mode)
-        return self._observation(raw), info
+        return self._observation(raw), self._reset_info(self._info())
 
     def _full_state(self, e: Any, state: np.ndarray) -> np.ndarray:
         """A stored init state ``[time, qpos, qvel]`` of the task, as a state of ``e``'s
@@ -377,7 +363,6 @@ class LiberoEnv(gym.Env):
     def _perturb(self, task_id: int, e: Any, pert: EpisodePerturbation) -> None:
         """Restore the episode's model to its nominal values, then apply the episode's
         perturbation ``pert`` (before the wait steps, so the scene settles under it)."""
-        self._perturbed = pert
         if self._distractors:
             edits = self._distracted.edits
         else:
@@ -387,23 +372,35 @@ class LiberoEnv(gym.Env):
         if edits is not None:
             edits.rebase_bodies()   # this reset's sampler placed the fixtures: that is their nominal pose
             edits.restore()
-            pert.record(edits.apply(pert.params))
-        if pert.dim == "robot":
-            self._perturb_robot(e, pert)
-        if "shift" in pert.params:   # layout: the fixtures moved by the edits above, the objects here
+        self._episode_edits = edits
+        self._apply_perturbation(pert)   # the hooks below
+        e.sim.forward()
+
+    # -------------------------------------------------------- perturbation hooks
+    def _perturb_camera(self, p: EpisodePerturbation) -> None:
+        """``agentview`` orbited (``ModelEdits``)."""
+        p.record(self._episode_edits.apply(p.params))
+
+    _perturb_light = _perturb_background = _perturb_camera   # the lights; the table's, floor's and walls' colours
+
+    def _perturb_layout(self, p: EpisodePerturbation) -> None:
+        """A shift: the fixtures moved by the model edits, the objects here. Distractors:
+        the scene was rebuilt with them before the reset (:meth:`reset`)."""
+        p.record(self._episode_edits.apply(p.params))
+        if "shift" in p.params:
+            e = self.sim_env
             for name in self.task.movable():
                 try:
                     qa, _ = free_joint(e, name)
                 except ValueError:
                     continue
-                e.sim.data.qpos[qa:qa + 2] += np.asarray(pert.params["shift"])
-        self._instruction = pert.instruction(self.task.language) if pert.dim == "language" else None
-        e.sim.forward()
+                e.sim.data.qpos[qa:qa + 2] += np.asarray(p.params["shift"])
 
-    def _perturb_robot(self, e: Any, pert: EpisodePerturbation) -> None:
+    def _perturb_robot(self, pert: EpisodePerturbation) -> None:
         """The arm's joints offset by the drawn radius along the drawn direction (the other
         way, then half as far, until they are in range and the robot touches nothing), and
         OSC's nullspace posture set to them (else it pulls the arm back)."""
+        e = self.sim_env
         robot = e.robots[0]
         idx = np.asarray(robot._ref_joint_pos_indexes)
         m, d = e.sim.model._model, e.sim.data._data
@@ -593,11 +590,7 @@ class LiberoEnv(gym.Env):
             out["objects"] = rows
         for key, cam in self.cameras.items():
             out[key] = np.ascontiguousarray(raw[f"{cam}_image"][::-1, ::-1])
-        if "front_rgb" in out:   # the noise dimension corrupts the static camera only
-            out["front_rgb"] = self._perturbed.corrupt(out["front_rgb"])
-        if self.instruction_mode != "none":
-            out["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
-        return out
+        return self._finish_observation(out)   # the noise dimension corrupts the static camera only
 
     def _info(self) -> dict[str, Any]:
         relations = self.goal_relations()
@@ -607,10 +600,10 @@ class LiberoEnv(gym.Env):
                                 "suite": self.config.suite, "task_id": self.task.task_id,
                                 "init_state": self.init_state, "settle_steps": self.settle_steps,
                                 "elapsed_steps": self._steps}
-        if self.info_mode == "numeric":
-            del info["suite"]
-            info["failure_tag"] = failure_code(tag)
-            check_numeric_info(info, type(self).__name__)
+        return self._info_form(info)
+
+    def _numeric_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        del info["suite"]   # the env's config says it
         return info
 
 

@@ -4,7 +4,9 @@ perturbs every episode; ``reset(options={"perturbation": ...})`` one. See ``spec
 the dimensions and their magnitudes."""
 
 from .episode import EpisodePerturbation
-from .spec import DIMENSIONS, IMAGE_DIMENSIONS, LAYOUT_KINDS, LEVELS, Perturbation, draw, parse_perturbation
+from .spec import (DIMENSION_SPECS, DIMENSIONS, IMAGE_DIMENSIONS, LAYOUT_KINDS, LEVELS, DimensionSpec, Perturbation,
+                   dimension_index, dimensions, draw, parse_perturbation, register_dimension)
 
-__all__ = ["DIMENSIONS", "IMAGE_DIMENSIONS", "LAYOUT_KINDS", "LEVELS", "EpisodePerturbation", "Perturbation", "draw",
-           "parse_perturbation"]
+__all__ = ["DIMENSIONS", "DIMENSION_SPECS", "IMAGE_DIMENSIONS", "LAYOUT_KINDS", "LEVELS", "DimensionSpec",
+           "EpisodePerturbation", "Perturbation", "dimension_index", "dimensions", "draw", "parse_perturbation",
+           "register_dimension"]

@@ -10,7 +10,7 @@ import numpy as np
 
 from .language import paraphrase
 from .noise import corrupt
-from .spec import DIMENSIONS, Perturbation, draw
+from .spec import Perturbation, dimension_index, draw
 
 
 class EpisodePerturbation:
@@ -85,5 +85,5 @@ class EpisodePerturbation:
         """``info["perturbation"]``: ``params`` (readable), or (3,) float64 [dimension index,
         level, magnitude] where info must be numeric."""
         if mode == "numeric":
-            return np.array([DIMENSIONS.index(self.dim), self.params["level"], self.params["magnitude"]], np.float64)
+            return np.array([dimension_index(self.dim), self.params["level"], self.params["magnitude"]], np.float64)
         return dict(self.params)

@@ -22,6 +22,7 @@ env's, the expert's and the executor's: the same seed gives the same parameters.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,8 +65,8 @@ class Perturbation:
     level: int
 
     def __post_init__(self) -> None:
-        if self.dim not in DIMENSIONS:
-            raise ValueError(f"perturbation dimension must be one of {', '.join(DIMENSIONS)}, got {self.dim!r}")
+        if self.dim not in DIMENSION_SPECS:
+            raise ValueError(f"perturbation dimension must be one of {', '.join(DIMENSION_SPECS)}, got {self.dim!r}")
         if isinstance(self.level, bool) or not isinstance(self.level, (int, np.integer)) or self.level not in LEVELS:
             raise ValueError(f"perturbation level must be an integer 1-5, got {self.level!r}")
 
@@ -77,7 +78,7 @@ class Perturbation:
     def rng(self, seed: int) -> np.random.Generator:
         """The episode's perturbation stream (one per dimension, so two dimensions at one
         seed draw independently)."""
-        ss = np.random.SeedSequence([int(seed), PERTURB_STREAM, DIMENSIONS.index(self.dim)])
+        ss = np.random.SeedSequence([int(seed), PERTURB_STREAM, dimension_index(self.dim)])
         return np.random.default_rng(ss)
 
 
@@ -91,7 +92,7 @@ def parse_perturbation(value: Any) -> Perturbation | None:
     if value is None or isinstance(value, Perturbation):
         return value
     if not isinstance(value, str) or value.count(":") != 1:
-        raise ValueError(f"perturbation must be 'DIM:LEVEL' with DIM one of {', '.join(DIMENSIONS)} and LEVEL "
+        raise ValueError(f"perturbation must be 'DIM:LEVEL' with DIM one of {', '.join(DIMENSION_SPECS)} and LEVEL "
                          f"1-5 (for example 'noise:3'), or None; got {value!r}")
     dim, level = value.split(":")
     if not level.strip().isdigit():
@@ -126,6 +127,112 @@ def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-12)
 
 
+def _draw_camera(rng: np.random.Generator, L: int, n_joints: int, layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    az = _band(rng, L, 5.0) * rng.choice([-1.0, 1.0])
+    return dict(magnitude=abs(az), unit="deg azimuth", azimuth_deg=az,
+                elevation_deg=float(rng.uniform(-2.0 * L, 2.0 * L)),
+                distance_scale=float(rng.uniform(1 - 0.04 * L, 1 + 0.04 * L)))
+
+
+def _draw_robot(rng: np.random.Generator, L: int, n_joints: int, layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    if n_joints < 1:
+        raise ValueError("the robot perturbation needs the arm's joint count")
+    r = _band(rng, L, 0.1)
+    return dict(magnitude=r, unit="rad (joint-offset norm)", direction=_unit(rng, n_joints).tolist())
+
+
+def _draw_language(rng: np.random.Generator, L: int, n_joints: int, layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    return dict(magnitude=L, unit="edits", edit_seed=int(rng.integers(2**31)))
+
+
+def _draw_light(rng: np.random.Generator, L: int, n_joints: int, layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    change = _band(rng, L, 0.1)
+    sign = float(rng.choice([-1.0, 1.0]))
+    return dict(magnitude=change, unit="relative brightness change", scale=1.0 + sign * change,
+                tilt_deg=float(rng.uniform(0.0, 6.0 * L)), tilt_azimuth_deg=float(rng.uniform(0.0, 360.0)))
+
+
+def _draw_background(rng: np.random.Generator, L: int, n_joints: int,
+                     layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    d = _band(rng, L, 0.1)
+    return dict(magnitude=d, unit="RGB distance", directions=[_unit(rng, 3).tolist(), _unit(rng, 3).tolist()])
+
+
+def _draw_noise(rng: np.random.Generator, L: int, n_joints: int, layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    kind = NOISE_KINDS[int(rng.integers(len(NOISE_KINDS)))]
+    unit, step = NOISE_SCALE[kind]
+    return dict(magnitude=_band(rng, L, step), unit=unit, kind=kind,
+                angle_deg=float(rng.uniform(0.0, 180.0)), frame_seed=int(rng.integers(2**31)))
+
+
+def _draw_layout(rng: np.random.Generator, L: int, n_joints: int, layout_kinds: tuple[str, ...]) -> dict[str, Any]:
+    s = _band(rng, L, 0.01)
+    a = float(rng.uniform(0.0, 2 * np.pi))
+    bad = [k for k in layout_kinds if k not in LAYOUT_KINDS]
+    if not layout_kinds or bad:
+        raise ValueError(f"layout kinds must be a non-empty subset of {LAYOUT_KINDS}, got {layout_kinds!r}")
+    kind = layout_kinds[int(rng.integers(len(layout_kinds)))] if len(layout_kinds) > 1 else layout_kinds[0]
+    if kind == "distractors":
+        return dict(magnitude=L, unit="distractor objects", kind=kind, distractor_seed=int(rng.integers(2**31)))
+    out: dict[str, Any] = dict(magnitude=s, unit="m (layout shift)", shift=[float(s * np.cos(a)), float(s * np.sin(a))])
+    if len(layout_kinds) > 1:
+        out["kind"] = kind
+    return out
+
+
+#: A draw function: ``(rng, level, n_joints, layout_kinds) -> params`` (JSON-ready, with
+#: ``magnitude`` and ``unit``; ``dim`` and ``level`` are put first by :func:`draw`).
+DrawFn = Callable[[np.random.Generator, int, int, tuple[str, ...]], dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class DimensionSpec:
+    """One perturbation dimension: its name, how a level draws its parameters, and
+    whether it changes what a camera sees. Each env applies it in its
+    ``_perturb_<name>(episode_perturbation)`` hook (``envs/base.py``); an env without
+    the hook refuses the dimension."""
+
+    name: str
+    draw: DrawFn
+    image: bool = False
+
+
+#: The table of dimensions, one row each (the order fixes each one's index: the
+#: perturbation stream and the numeric info use it, so rows are only ever appended).
+#: A new dimension is a row here (:func:`register_dimension`) plus a hook per backend.
+DIMENSION_SPECS: dict[str, DimensionSpec] = {spec.name: spec for spec in (
+    DimensionSpec("camera", _draw_camera, image=True),
+    DimensionSpec("robot", _draw_robot),
+    DimensionSpec("language", _draw_language),
+    DimensionSpec("light", _draw_light, image=True),
+    DimensionSpec("background", _draw_background, image=True),
+    DimensionSpec("noise", _draw_noise, image=True),
+    DimensionSpec("layout", _draw_layout),
+)}
+if tuple(DIMENSION_SPECS) != DIMENSIONS or IMAGE_DIMENSIONS != {d.name for d in DIMENSION_SPECS.values() if d.image}:
+    raise AssertionError("DIMENSIONS and IMAGE_DIMENSIONS must name the built-in rows of DIMENSION_SPECS")
+
+
+def register_dimension(spec: DimensionSpec) -> DimensionSpec:
+    """Append a dimension row to ``DIMENSION_SPECS`` (ValueError if the name is taken)."""
+    if spec.name in DIMENSION_SPECS:
+        raise ValueError(f"perturbation dimension {spec.name!r} is already registered")
+    if not spec.name.isidentifier():
+        raise ValueError(f"a perturbation dimension's name must be an identifier, got {spec.name!r}")
+    DIMENSION_SPECS[spec.name] = spec
+    return spec
+
+
+def dimensions() -> tuple[str, ...]:
+    """Every registered dimension, in table order (``DIMENSIONS`` plus any added at run time)."""
+    return tuple(DIMENSION_SPECS)
+
+
+def dimension_index(dim: str) -> int:
+    """The row index of ``dim`` (its perturbation stream and numeric-info code)."""
+    return dimensions().index(dim)
+
+
 def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0,
          layout_kinds: tuple[str, ...] = ("shift",)) -> dict[str, Any]:
     """The physical parameters of one episode (JSON-ready), ``dim``, ``level`` and
@@ -141,42 +248,5 @@ def draw(p: Perturbation, rng: np.random.Generator, n_joints: int = 0,
     """
     L = int(p.level)
     out: dict[str, Any] = {"dim": p.dim, "level": L}
-    if p.dim == "camera":
-        az = _band(rng, L, 5.0) * rng.choice([-1.0, 1.0])
-        out.update(magnitude=abs(az), unit="deg azimuth", azimuth_deg=az,
-                   elevation_deg=float(rng.uniform(-2.0 * L, 2.0 * L)),
-                   distance_scale=float(rng.uniform(1 - 0.04 * L, 1 + 0.04 * L)))
-    elif p.dim == "robot":
-        if n_joints < 1:
-            raise ValueError("the robot perturbation needs the arm's joint count")
-        r = _band(rng, L, 0.1)
-        out.update(magnitude=r, unit="rad (joint-offset norm)", direction=_unit(rng, n_joints).tolist())
-    elif p.dim == "language":
-        out.update(magnitude=L, unit="edits", edit_seed=int(rng.integers(2**31)))
-    elif p.dim == "light":
-        change = _band(rng, L, 0.1)
-        sign = float(rng.choice([-1.0, 1.0]))
-        out.update(magnitude=change, unit="relative brightness change", scale=1.0 + sign * change,
-                   tilt_deg=float(rng.uniform(0.0, 6.0 * L)), tilt_azimuth_deg=float(rng.uniform(0.0, 360.0)))
-    elif p.dim == "background":
-        d = _band(rng, L, 0.1)
-        out.update(magnitude=d, unit="RGB distance", directions=[_unit(rng, 3).tolist(), _unit(rng, 3).tolist()])
-    elif p.dim == "noise":
-        kind = NOISE_KINDS[int(rng.integers(len(NOISE_KINDS)))]
-        unit, step = NOISE_SCALE[kind]
-        out.update(magnitude=_band(rng, L, step), unit=unit, kind=kind,
-                   angle_deg=float(rng.uniform(0.0, 180.0)), frame_seed=int(rng.integers(2**31)))
-    elif p.dim == "layout":
-        s = _band(rng, L, 0.01)
-        a = float(rng.uniform(0.0, 2 * np.pi))
-        bad = [k for k in layout_kinds if k not in LAYOUT_KINDS]
-        if not layout_kinds or bad:
-            raise ValueError(f"layout kinds must be a non-empty subset of {LAYOUT_KINDS}, got {layout_kinds!r}")
-        kind = layout_kinds[int(rng.integers(len(layout_kinds)))] if len(layout_kinds) > 1 else layout_kinds[0]
-        if kind == "distractors":
-            out.update(magnitude=L, unit="distractor objects", kind=kind, distractor_seed=int(rng.integers(2**31)))
-        else:
-            out.update(magnitude=s, unit="m (layout shift)", shift=[float(s * np.cos(a)), float(s * np.sin(a))])
-            if len(layout_kinds) > 1:
-                out["kind"] = kind
+    out.update(DIMENSION_SPECS[p.dim].draw(rng, L, n_joints, layout_kinds))
     return out

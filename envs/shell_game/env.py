@@ -22,17 +22,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
 
-from ..inputs import check_options, check_seed, is_int
-from ..perturbation import EpisodePerturbation, Perturbation, parse_perturbation
+from ..base import TaskEnv
+from ..inputs import is_int
+from ..perturbation import EpisodePerturbation
 from ..perturbation.spec import recolour
 from ..registry import SIMULATORS
-from ..spaces import (INFO_MODES, INSTRUCTION_MODES, check_choice, check_numeric_info, failure_code, instruction_entry,
-                      instruction_entry_space, validate_box_action)
+from ..spaces import validate_box_action
 from .defaults import CONTROL_MODES, DEFAULT_CONTROL_MODE, INSTRUCTION, REST_QPOS
 from .vulkan import require_vulkan
 
@@ -87,7 +86,7 @@ def _box(shape: tuple[int, ...], low: float = -np.inf, high: float = np.inf) -> 
     return spaces.Box(low, high, shape=shape, dtype=np.float32)
 
 
-class ShellGameTouchEnv(gym.Env):
+class ShellGameTouchEnv(TaskEnv):
     """MIKASA-Robo's ShellGameTouch protocol on ManiSkill3 (``task.py``), one env, numpy I/O.
 
     **Task Description:** a red ball (radius 0.02 m) lies on the table under one of three
@@ -173,11 +172,14 @@ class ShellGameTouchEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    valid_options = ("ball_mug",)
+    n_joints = 7   # ARM_JOINTS
+    static_camera = "base_rgb"
+    episode_seed_end = 2**31 - 1
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None, instruction: str = "text",
                  info: str = "readable", perturbation: Any = None, **config: Any) -> None:
-        self.instruction_mode = check_choice("instruction", instruction, INSTRUCTION_MODES)
-        self.info_mode = check_choice("info", info, INFO_MODES)
+        self._init_contract(instruction, info)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid obs modes: {', '.join(OBS_MODES)}")
         if render_mode not in (None, "rgb_array"):
@@ -187,11 +189,7 @@ class ShellGameTouchEnv(gym.Env):
         require_vulkan()
         from .task import ShellGameTouchTask  # imports ManiSkill (the maniskill extra)
 
-        self.instruction = self._task_instruction = INSTRUCTION
-        #: the perturbation every reset applies (``"dim:level"``; ``reset(options=
-        #: {"perturbation": ...})`` overrides it for one episode), see ``envs/perturbation``
-        self.perturbation = _check_perturbation(parse_perturbation(perturbation))
-        self._perturbed = EpisodePerturbation.none()
+        self._init_perturbation(perturbation)
         self._camera_pose: np.ndarray | None = None
         self._kinematics: tuple | None = None   # (pinocchio model, TCP link index, arm joint limits)
         self.cameras = {k: v for k, v in CAMERAS.items()
@@ -208,10 +206,7 @@ class ShellGameTouchEnv(gym.Env):
             obs.update(mugs=_box((3, 7)), ball=_box((3,)), ball_visible=_box((1,), 0.0, 1.0))
         for key in self.cameras:
             obs[key] = spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
-        entry = instruction_entry_space(self.instruction_mode)
-        if entry is not None:
-            obs["instruction"] = entry
-        self.observation_space = spaces.Dict(obs)
+        self.observation_space = spaces.Dict(self._add_instruction_space(obs))
         self._last_info: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ API
@@ -219,52 +214,64 @@ class ShellGameTouchEnv(gym.Env):
         """Options: ``ball_mug`` (an integer 0, 1 or 2) puts the ball under that mug and leaves
         every other draw of the seed unchanged (for analysis; evaluation never sets it).
         ``seed`` is None or an integer in [0, 2**32), as on every tfp-bench env."""
-        # Seeds and options follow the rule of every tfp-bench env (``envs/inputs.py``),
+        # Seeds and options follow the rule of every tfp-bench env (``envs/base.py``),
         # checked before any work.
-        seed = check_seed(seed)
-        options = check_options(options, "ShellGameTouchEnv", ("ball_mug", "perturbation"))
-        perturbation = self.perturbation
-        if "perturbation" in options:
-            options = dict(options)
-            perturbation = _check_perturbation(parse_perturbation(options.pop("perturbation")))
+        seed, options, perturbation = self._begin_reset(seed, options)
         mug = options.get("ball_mug")
         if mug is not None and not (is_int(mug) and 0 <= mug <= 2):
             raise ValueError(f"reset option ball_mug must be an integer 0, 1 or 2 (left, centre, right), "
                              f"got {mug!r}")
-        super().reset(seed=seed)
-        if seed is None:
-            seed = int(self.np_random.integers(2**31 - 1))
-        self._perturbed = pert = EpisodePerturbation.draw(perturbation, seed, n_joints=ARM_JOINTS)
-        self.instruction = pert.instruction(self._task_instruction)
-        task_options = dict(options)
-        if pert.dim == "layout":
-            task_options["layout_shift"] = pert.params["shift"]
-        elif pert.dim == "robot":
-            task_options["arm_offset"] = self._arm_offset(pert)
-        light = ((float(pert.params["scale"]), float(pert.params["tilt_deg"]), float(pert.params["tilt_azimuth_deg"]))
-                 if pert.dim == "light" else None)
+        seed = self._seed_episode(seed)
+        pert = self._draw_perturbation(perturbation, seed)
+        # the hooks below write the episode's task options, lights, textures and camera orbit
+        self._task_options: dict[str, Any] = dict(options)
+        self._light: tuple[float, float, float] | None = None
+        self._background: tuple | None = None
+        self._orbit: EpisodePerturbation | None = None
+        self._apply_perturbation(pert)
+        task_options, light, background = self._task_options, self._light, self._background
         if light != self.task.light:   # lights are built with the scene: a change rebuilds it
             self.task.light = light
             task_options["reconfigure"] = True
         if light is not None:
             ambient, key, _ = self.task.lighting()
             pert.record({"ambient": round(ambient, 6), "key_light_direction": key.round(6).tolist()})
-        background = None
-        if pert.dim == "background":   # the table's and the ground's textures tinted: a colour that far from white
-            background = tuple(tuple(float(c) for c in recolour(np.ones(3), pert.params["magnitude"], d).round(6))
-                               for d in pert.params["directions"])
-            pert.record({"colours": [list(t) for t in background]})
         if background != self.task.background:   # textures are taken at build time: a change rebuilds the scene
             self.task.background = background
             task_options["reconfigure"] = True
         raw, info = self.task.reset(seed=int(seed), options=task_options)
-        if self._pose_camera(pert):   # ManiSkill's reset puts the sensors back; the first frame again, orbited
-            raw = self.task.get_obs()
+        if self._orbit is not None and self._pose_camera(self._orbit):
+            raw = self.task.get_obs()   # ManiSkill's reset puts the sensors back; the first frame again, orbited
         info = self._info(info)
         self._last_info = info
-        if pert.dim is not None:
-            info = {**info, "perturbation": pert.info(self.info_mode)}
-        return self._observation(raw), info
+        return self._observation(raw), self._reset_info(info)
+
+    # -------------------------------------------------------- perturbation hooks
+    def task_instruction(self) -> str:
+        return INSTRUCTION
+
+    def _perturb_layout(self, p: EpisodePerturbation) -> None:
+        """The three mugs and the ball moved together (the task's ``layout_shift`` option)."""
+        self._task_options["layout_shift"] = p.params["shift"]
+
+    def _perturb_robot(self, p: EpisodePerturbation) -> None:
+        """The Panda's start joints offset (the task's ``arm_offset`` option)."""
+        self._task_options["arm_offset"] = self._arm_offset(p)
+
+    def _perturb_light(self, p: EpisodePerturbation) -> None:
+        """The lights scaled and the key light tilted (built with the scene: a change rebuilds it)."""
+        self._light = (float(p.params["scale"]), float(p.params["tilt_deg"]), float(p.params["tilt_azimuth_deg"]))
+
+    def _perturb_background(self, p: EpisodePerturbation) -> None:
+        """The table's and the ground's textures tinted: a colour that far from white
+        (taken at build time: a change rebuilds the scene)."""
+        self._background = tuple(tuple(float(c) for c in recolour(np.ones(3), p.params["magnitude"], d).round(6))
+                                 for d in p.params["directions"])
+        p.record({"colours": [list(t) for t in self._background]})
+
+    def _perturb_camera(self, p: EpisodePerturbation) -> None:
+        """The static camera orbited, after ManiSkill's reset (:meth:`_pose_camera`)."""
+        self._orbit = p
 
     def _arm_offset(self, pert: EpisodePerturbation) -> list[float]:
         """The robot dimension's offset (7,) of the arm's start joints from the rest pose:
@@ -366,11 +373,7 @@ class ShellGameTouchEnv(gym.Env):
             out["ball_visible"] = _np(extra["ball_visible"])[0].astype(np.float32)
         for key, cam in self.cameras.items():
             out[key] = _np(raw["sensor_data"][cam]["rgb"])[0].astype(np.uint8)
-        if "base_rgb" in out:   # the noise dimension corrupts the static camera only
-            out["base_rgb"] = self._perturbed.corrupt(out["base_rgb"])
-        if self.instruction_mode != "none":
-            out["instruction"] = instruction_entry(self.instruction_mode, self.instruction)
-        return out
+        return self._finish_observation(out)   # the noise dimension corrupts the static camera only
 
     def _info(self, raw: dict) -> dict[str, Any]:
         success = bool(_scalar(raw["success"]))
@@ -384,33 +387,32 @@ class ShellGameTouchEnv(gym.Env):
                 "near_wrong_mug": wrong, "robot_static": bool(_scalar(raw["is_robot_static"])),
                 "tcp_to_goal_dist": float(_scalar(raw["tcp_to_goal_dist"])),
                 "elapsed_steps": int(_scalar(raw["elapsed_steps"])), "failure_tag": tag}
-        if self.info_mode == "numeric":   # stage_name is STAGES[stage]
-            del info["stage_name"]
-            info["failure_tag"] = failure_code(tag)
-            check_numeric_info(info, type(self).__name__)
+        return self._info_form(info)
+
+    def _numeric_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        del info["stage_name"]   # it is STAGES[stage]
         return info
 
 
-#: the dimensions ShellGameTouch takes: all seven. ``light`` scales the ambient and both
+#: the dimensions ShellGameTouch takes (those it has a ``_perturb_<dim>`` hook for): all
+#: seven. ``light`` scales the ambient and both
 #: directional lights and tilts the key light (``ShellGameTouchTask._load_lighting``; the
 #: minimal shader the cameras use shades with them); ``background`` multiplies the table's
 #: and the ground's textures by a colour at the drawn RGB distance from white
 #: (``task.tint_textures``, at scene build: SAPIEN 3.0 ignores a run-time texture or
 #: colour edit); ``robot`` offsets the Panda's start joints, ``layout`` moves the three
 #: mugs and the ball together (the task's episode options ``arm_offset`` and ``layout_shift``)
-PERTURBATIONS: tuple[str, ...] = ("camera", "robot", "language", "light", "background", "noise", "layout")
-ARM_JOINTS = 7
+PERTURBATIONS: tuple[str, ...] = ShellGameTouchEnv.perturbation_dims()
+ARM_JOINTS = ShellGameTouchEnv.n_joints
 #: the robot dimension keeps the TCP this high above the table at the start (m), above
 #: the lifted mugs' table positions and the ball
 START_CLEARANCE = 0.15
 
 
-def _check_perturbation(p: Perturbation | None) -> Perturbation | None:
-    """``p``, or ValueError when these envs cannot take it."""
-    if p is not None and p.dim not in PERTURBATIONS:
-        raise ValueError(f"the {p.dim} perturbation is not available on ShellGameTouch yet; it takes "
-                         f"{', '.join(PERTURBATIONS)} (the A1 tasks and the LIBERO suites take all seven)")
-    return p
+def _check_perturbation(p: Any) -> Any:
+    """``p``, or ValueError when ShellGameTouch has no hook for its dimension (one added to
+    ``perturbation.spec`` without a ``_perturb_<dim>`` here); ``TaskEnv.check_perturbation``."""
+    return ShellGameTouchEnv.check_perturbation(p)
 
 
 def _np(x: Any) -> np.ndarray:

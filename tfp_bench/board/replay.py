@@ -16,6 +16,7 @@ dataset), whose episodes then decide. Training settings that change only what is
 
 from __future__ import annotations
 
+import datetime as _dt
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ import numpy as np
 
 from tfp_bench.agents.checkpoint import load_checkpoint, recipe, weights_sha256
 from tfp_bench.agents.registry import check_agent_class, resolve_agent
-from tfp_bench.board.leaderboard import SubmissionError, read_results
+from tfp_bench.board.leaderboard import SubmissionError, entry_paths, read_results, record_verified, render
 from tfp_bench.board.schema import validate_results
 from tfp_bench.harness.executor import ExecutorConfig
 from tfp_bench.harness.results import code_version, config_hash, file_sha256
@@ -191,3 +192,21 @@ def load_document(path: str | Path) -> dict[str, Any]:
     if problems:
         raise ValueError(f"{path} is not a valid results file: " + "; ".join(problems[:5]))
     return doc
+
+
+def mark_verified(path: str | Path, root: Path, report: Verification) -> Path | None:
+    """After a re-run that agreed, mark ``path`` verified in ``<root>/verified.json`` and
+    render the leaderboard again, when ``path`` is one of ``root``'s entries; the
+    verified file's path, or None for a file that is not an entry there."""
+    path = Path(path)
+    if not report.ok or not root.is_dir() or path.resolve() not in {p.resolve() for p in entry_paths(root)}:
+        return None
+    rel = path.resolve().relative_to(root.resolve()).as_posix()
+    record = {"file_sha256": file_sha256(path), "seeds": report.seeds, "episodes": len(report.seeds),
+              "commit": report.commit.get("git_commit"),
+              "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()}
+    if report.found_by is not None:
+        record["checkpoint"] = report.found_by
+    out = record_verified(root, rel, record)
+    render(root)
+    return out

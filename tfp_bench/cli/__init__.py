@@ -1,10 +1,10 @@
-"""The ``tfp-bench`` command line: list, describe, collect, train, eval, run, compare, submit,
-leaderboard, verify, doctor, analyze. Defaults come from the config dataclasses (``ExecutorConfig``,
+"""The ``tfp-bench`` command line: list, describe, doctor, collect, train, eval, run, serve,
+sweep, submit, leaderboard, compare, verify, analyze (gains, intervention). Defaults come from the config dataclasses (``ExecutorConfig``,
 ``TrainConfig``, ``EvalConfig``); outputs go under the working directory or ``--outputs``
 (``tfp_bench/pipeline/outputs.py``).
 
-One module per group of commands: ``run`` (collect, train, eval, run), ``board`` (submit,
-leaderboard, compare, verify), ``info`` (list, describe, doctor), ``analyze`` (gains, intervention); ``common`` holds what
+One module per group of commands: ``run`` (collect, train, eval, run, serve), ``board`` (submit,
+leaderboard, compare, verify, sweep), ``info`` (list, describe, doctor), ``analyze`` (gains, intervention); ``common`` holds what
 they share.
 """
 

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import secrets
 
 import typer
 from rich.markup import escape
 
 from tfp_bench.board.compare import comparison_table, load_results, pooled_table
 from tfp_bench.board.failure_table import failure_table
-from tfp_bench.board.leaderboard import SubmissionError, entry_paths, record_verified, render, submit
-from tfp_bench.board.replay import VerificationError, draw_seeds, load_document, verify
+from tfp_bench.board.leaderboard import SubmissionError, render, submit
+from tfp_bench.board.replay import VerificationError, draw_seeds, load_document, mark_verified, verify
 from tfp_bench.cli.progress import make_progress
-from tfp_bench.harness.results import file_sha256
 from tfp_bench.pipeline.sweep import collect_needed, load_spec, merged_tables, plan, run_sweep
 
 from . import common
@@ -21,7 +20,8 @@ from .common import app, console, fail, leaderboard_root
 
 @app.command("leaderboard")
 def leaderboard_(root: str = typer.Option("", help="leaderboard folder (default ./leaderboards)")) -> None:
-    """Render LEADERBOARD.md and index.html of a leaderboard folder from its entries."""
+    """Render LEADERBOARD.md and index.html of a leaderboard folder from its entries, and the
+    results table of the README.md beside the folder (only between its results markers)."""
     md_path, html_path = render(leaderboard_root(root, must_exist=True))
     console.print(f"rendered {md_path} and {html_path}")
 
@@ -71,9 +71,6 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
             root: str = typer.Option("", help="leaderboard folder whose verified marks to update "
                                      "(default ./leaderboards, when the file is one of its entries)")) -> None:
     """Re-run seeds of a results file with its agent and checkpoint; exit 1 if any episode differs."""
-    import secrets
-
-
     try:
         doc = load_document(results)
         if seeds:
@@ -101,26 +98,10 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
     commit = report.commit.get("git_commit") or "unknown commit"
     console.print(f"[green]verified:[/green] {len(chosen)} of {len(chosen)} episodes identical at {commit[:8]}"
                   + (" (dirty tree)" if report.commit.get("git_dirty") else ""))
-    _record_verified(Path(results), leaderboard_root(root, must_exist=False) if root else common.OUT.leaderboards,
-                     report)
-
-
-def _record_verified(path: Path, root: Path, report) -> None:
-    """Mark the entry verified when ``path`` is an entry of the leaderboard at ``root``."""
-    import datetime as _dt
-
-
-    if not root.is_dir() or path.resolve() not in {p.resolve() for p in entry_paths(root)}:
-        return
-    rel = path.resolve().relative_to(root.resolve()).as_posix()
-    record = {"file_sha256": file_sha256(path), "seeds": report.seeds, "episodes": len(report.seeds),
-              "commit": report.commit.get("git_commit"),
-              "verified": _dt.datetime.now(_dt.timezone.utc).date().isoformat()}
-    if report.found_by is not None:
-        record["checkpoint"] = report.found_by
-    record_verified(root, rel, record)
-    md_path, html_path = render(root)
-    console.print(f"marked verified in {root / 'verified.json'}; rendered {md_path} and {html_path}")
+    board = leaderboard_root(root, must_exist=False) if root else common.OUT.leaderboards
+    marked = mark_verified(results, board, report)
+    if marked is not None:
+        console.print(f"marked verified in {marked}; rendered {board / 'LEADERBOARD.md'} and {board / 'index.html'}")
 
 
 @app.command("sweep")

@@ -40,7 +40,7 @@ def canonical_budget(name: str) -> str:
     """``name``, or the current name of a renamed budget (with a DeprecationWarning);
     ValueError listing the valid ones for an unknown name."""
     if name in RENAMED:
-        warnings.warn(f"budget {name!r} is now called {RENAMED[name]!r}", DeprecationWarning, stacklevel=3)
+        warnings.warn(f"budget {name!r} is now called {RENAMED[name]!r}", FutureWarning, stacklevel=3)
         return RENAMED[name]
     if name not in BUDGETS:
         raise ValueError(f"unknown budget {name!r}; valid: {', '.join(BUDGETS)}")

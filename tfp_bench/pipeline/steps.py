@@ -100,10 +100,10 @@ def evaluate_run(spec: RunSpec, episodes: int = 100, workers: int = 1, out: Path
     (default ``spec.run_dir()``), resuming what a stopped run left there."""
     path = spec.checkpoint_path()
     if spec.agent.learned and not spec.agent.checkpoint and not path.exists():  # the look-up LearnedAgent makes
+        seed = "" if spec.agent.train_seed == 0 else f" --seed {spec.agent.train_seed}"
         raise ValueError(f"no checkpoint for agent {spec.agent.name!r} on {spec.env_id} ({spec.track} track, budget "
-                         f"{spec.agent.budget!r}, training seed {spec.agent.train_seed}) at {path}; train one with "
-                         f"`tfp-bench train --agent {spec.agent.name} --env {spec.env_id} --budget {spec.agent.budget}"
-                         f" --seed {spec.agent.train_seed}`")
+                         f"{spec.agent.budget!r}) at {path}; train one with `tfp-bench train --agent "
+                         f"{spec.agent.name} --env {spec.env_id} --budget {spec.agent.budget}{seed}`")
     cfg = spec.eval_config(episodes, workers, record_memory, video)
     out = Path(out) if out else spec.run_dir()
     check_writable_dir(out, "--out")
