@@ -54,6 +54,12 @@ if [[ ",$EXTRAS," == *",maniskill,"* ]]; then
   "${INSTALL[@]}" --no-deps mikasa-robo-suite==1.0.0
 fi
 
+# byte-compile what pip (--no-compile) and uv left as source, on every core at once: without
+# it every new Python process (evaluation workers are spawned) compiles torch again wherever
+# PYTHONDONTWRITEBYTECODE is set
+echo "[setup] byte-compiling the environment"
+.venv/bin/python -m compileall -q -j 0 .venv/lib/python3.*/site-packages >/dev/null 2>&1 || true
+
 vulkan_ok() { .venv/bin/python -c "import sapien; sapien.render.RenderSystem()" >/dev/null 2>&1; }
 if .venv/bin/python -c "import sapien" >/dev/null 2>&1 && ! vulkan_ok; then
   codename="$(. /etc/os-release 2>/dev/null && echo "${VERSION_CODENAME:-}")"
