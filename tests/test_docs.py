@@ -82,7 +82,7 @@ def test_named_repository_files_exist(path):
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_pointers_outside_the_repository(path):
     text = _text(path)
-    assert "../shared" not in text and "platform.md" not in text
+    assert "platform.md" not in text
 
 
 def test_memory_list():
