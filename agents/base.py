@@ -5,12 +5,15 @@ An agent is driven once per query by the executor's loop::
 
     agent = make_agent("oracle", AgentContext(env_id=..., obs_mode=..., ...))
     agent.bind_env(env)            # privileged agents only (the scripted oracle)
-    agent.reset(seed)              # at each episode start (after env.reset)
+    agent.reset(rng)               # at each episode start (after env.reset)
     chunk = agent.act(obs, dt, instruction)   # (H, Da) float
     agent.memory_state()           # (d_h,) belief for analysis, or None
     agent.introspection()          # gates etc. of the last act, with --record-memory
 
-``dt`` is the seconds elapsed since the previous query (``H * control_dt`` at the first,
+``rng`` is the episode's :class:`~tfp_bench.core.seeds.EpisodeRng`: generators of the
+episode's agent streams, never the episode seed (so an agent cannot rebuild the episode in
+a private simulator; verification re-runs entries on unpublished seeds to catch one that
+recognises published episodes). ``dt`` is the seconds elapsed since the previous query (``H * control_dt`` at the first,
 see ``tfp_bench.harness.executor``). Agents written outside this repository plug in through a
 Python entry point in the group ``tfp_bench.agents`` (``name = "pkg.module:Class"``) or
 directly as ``--agent pkg.module:Class``; the class is called with an ``AgentContext``.
@@ -28,6 +31,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from tfp_bench.core.seeds import EpisodeRng
 
 
 @dataclass(frozen=True)
@@ -75,8 +80,9 @@ class Agent(ABC):
         """Called once with the raw env for privileged agents; ignored otherwise."""
 
     @abstractmethod
-    def reset(self, seed: int) -> None:
-        """Start a new episode (clear memory; seed any sampling from ``seed``)."""
+    def reset(self, rng: EpisodeRng) -> None:
+        """Start a new episode: clear memory, and draw any sampling from ``rng``
+        (``rng.generator()``, or ``rng.seed32()`` to seed another library's generator)."""
 
     @abstractmethod
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:

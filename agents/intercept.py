@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from tfp_bench.agents.base import Agent, AgentContext
-from tfp_bench.core.seeds import RANDOM_AGENT_STREAM, stream
+from tfp_bench.core.seeds import RANDOM_AGENT_STREAM, EpisodeRng
 from tfp_bench.envs.a1.ee_control import EEControlConfig
 from tfp_bench.envs.occluded_intercept_expert import TAP_DEPTH, TAP_HOVER, TAP_LEAD_STEPS
 
@@ -102,7 +102,7 @@ class InterceptReference(_InterceptReference):
     name = "intercept-ref"
     uses_measured_dt = True
 
-    def reset(self, seed: int) -> None:
+    def reset(self, rng: EpisodeRng) -> None:
         self._t = 0.0
         self._first = True
         self._track: list[tuple[float, float]] = []
@@ -165,8 +165,8 @@ class InterceptMemoryless(_InterceptReference):
         self.tap_probability = float(p)
         self._rng = np.random.default_rng(0)
 
-    def reset(self, seed: int) -> None:
-        self._rng = np.random.default_rng(stream(seed, RANDOM_AGENT_STREAM))
+    def reset(self, rng: EpisodeRng) -> None:
+        self._rng = rng.generator(RANDOM_AGENT_STREAM)
         self._tapped = False
 
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:

@@ -14,7 +14,7 @@ import torch
 from tfp_bench.agents.base import Agent, AgentContext
 from tfp_bench.agents.checkpoint import DEFAULT_DIR, find_checkpoint, load_checkpoint, recipe, weights_sha256
 from tfp_bench.core.budgets import DEFAULT_BUDGET
-from tfp_bench.core.seeds import SAMPLE_STREAM, stream
+from tfp_bench.core.seeds import SAMPLE_STREAM, EpisodeRng
 
 from .features import flatten_state, tokenize
 from .memory import memory_spec
@@ -63,10 +63,10 @@ class LearnedAgent(Agent):
         self._gen = torch.Generator()
         self._introspection: dict[str, np.ndarray] = {}
 
-    def reset(self, seed: int) -> None:
+    def reset(self, rng: EpisodeRng) -> None:
         self.h = self.policy.initial_state(1)
         self._first = True
-        self._gen = torch.Generator().manual_seed(int(stream(seed, SAMPLE_STREAM).generate_state(1)[0]))
+        self._gen = torch.Generator().manual_seed(rng.seed32(SAMPLE_STREAM))
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:

@@ -57,6 +57,14 @@ def available_agents() -> dict[str, str]:
     return out
 
 
+def names_outside_code(name: str) -> bool:
+    """Whether an agent (or memory) name imports code from outside this package and its
+    installed plug-ins: a ``package.module:Class`` target that is not tfp-bench's own (a
+    file's or a spec's name is only imported with an explicit opt-in, e.g. ``--trust-code``)."""
+    name = str(name)
+    return ":" in name and not name.startswith("tfp_bench.") and name not in available_agents()
+
+
 def _load(target: str) -> Callable[[AgentContext], Agent]:
     return load_target(target, "agent")
 

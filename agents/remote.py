@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from tfp_bench.agents.base import Agent, AgentContext, AgentError
+from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.core.wire import PROTOCOL, packb, unpackb
 
 DEFAULT_TIMEOUT = 30.0
@@ -76,9 +77,9 @@ class RemoteAgent(Agent):
             raise error(f"the policy server at {self.url} refused (asked for {what}): {reply['error']}")
         return reply
 
-    def reset(self, seed: int) -> None:
+    def reset(self, rng: EpisodeRng) -> None:
         self._memory = None
-        self._ask({"reset": int(seed)}, f"a reset with seed {seed}")
+        self._ask({"reset": {"rng": rng.to_wire()}}, "a reset")
 
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:
         sent = {k: np.asarray(v) for k, v in obs.items() if k != "instruction"}

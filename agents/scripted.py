@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from tfp_bench.agents.base import Agent, AgentContext
-from tfp_bench.core.seeds import RANDOM_AGENT_STREAM, stream
-from tfp_bench.envs import expert_rng, make_expert
+from tfp_bench.core.seeds import EXPERT_STREAM, RANDOM_AGENT_STREAM, EpisodeRng
+from tfp_bench.envs import make_expert
 
 
 class OracleAgent(Agent):
@@ -29,10 +29,11 @@ class OracleAgent(Agent):
     def bind_env(self, env) -> None:
         self._env = env.unwrapped
 
-    def reset(self, seed: int) -> None:
+    def reset(self, rng: EpisodeRng) -> None:
         if self._env is None:
             raise RuntimeError("OracleAgent needs bind_env(env) before reset (it is privileged)")
-        self._expert = make_expert(self.ctx.env_id, expert_rng(seed))
+        # the expert's stream, which the harness gives privileged agents only
+        self._expert = make_expert(self.ctx.env_id, rng.generator(EXPERT_STREAM))
         self._expert.reset(self._env)
         self._first = True
 
@@ -53,8 +54,8 @@ class RandomAgent(Agent):
         super().__init__(ctx)
         self._rng = np.random.default_rng(0)
 
-    def reset(self, seed: int) -> None:
-        self._rng = np.random.default_rng(stream(seed, RANDOM_AGENT_STREAM))
+    def reset(self, rng: EpisodeRng) -> None:
+        self._rng = rng.generator(RANDOM_AGENT_STREAM)
 
     def act(self, obs: Mapping[str, Any], dt: float, instruction: str) -> np.ndarray:
         low, high = np.asarray(self.ctx.action_low), np.asarray(self.ctx.action_high)

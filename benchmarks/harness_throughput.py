@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from tfp_bench.agents.base import Agent
+from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.envs import expert_rng, make_expert
 from tfp_bench.harness.evaluation import EvalConfig, evaluate
 from tfp_bench.harness.executor import ChunkExecutor, ExecutorConfig
@@ -50,7 +51,7 @@ class Replay(Agent):
     def __init__(self, actions):
         self.actions, self.i = actions, 0
 
-    def reset(self, seed):
+    def reset(self, rng):
         self.i = 0
 
     def act(self, obs, dt, instruction):
@@ -96,7 +97,7 @@ def main() -> None:
     def torchrl_rollout() -> None:
         for s in seeds:
             replay.actions = acts[s]
-            policy.seed = s
+            policy.episode_rng = EpisodeRng.of_episode(s)
             td = tenv.reset(seed=s)
             tenv.rollout(1000, policy=policy, auto_reset=False, tensordict=td, break_when_any_done=True)
 

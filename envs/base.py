@@ -89,9 +89,10 @@ class TaskEnv(gym.Env):
         return ""
 
     def _draw_perturbation(self, perturbation: Perturbation | None, seed: int | None) -> EpisodePerturbation:
-        """The episode's perturbation (its parameters drawn from the episode seed)."""
+        """The episode's perturbation (its parameters drawn from the episode seed, or from
+        ``np_random`` on an unseeded reset)."""
         self._perturbed = EpisodePerturbation.draw(perturbation, seed, n_joints=self.n_joints,
-                                                   layout_kinds=self.layout_kinds)
+                                                   layout_kinds=self.layout_kinds, np_random=self.np_random)
         return self._perturbed
 
     def _apply_perturbation(self, pert: EpisodePerturbation) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 
 from tfp_bench.agents.scripted import RandomAgent
-from tfp_bench.core.seeds import test_seeds
+from tfp_bench.core.seeds import EpisodeRng, test_seeds
 
 #: names the seed to fail on (``none``: fail on none); default: the 5th test seed
 FAIL_SEED_ENV = "TFP_TEST_FAIL_SEED"
@@ -20,6 +20,16 @@ def fail_seed() -> int | None:
     return None if value == "none" else int(value)
 
 
+_SEED_OF: dict[int, int] = {}
+
+
+def _seed_of(rng: EpisodeRng) -> int | None:
+    """The test seed (of the first 1000) whose agent streams ``rng`` holds, else None."""
+    if not _SEED_OF:
+        _SEED_OF.update({EpisodeRng.of_episode(s).seed32(): s for s in test_seeds(1000)})
+    return _SEED_OF.get(rng.seed32())
+
+
 class FailOnSeed(RandomAgent):
     """The random agent, except that on the third query of seed :func:`fail_seed` it
     raises RuntimeError. ``config()`` is the random agent's, so a run folder of it
@@ -27,9 +37,10 @@ class FailOnSeed(RandomAgent):
 
     name = "fail-on-seed"
 
-    def reset(self, seed: int) -> None:
-        super().reset(seed)
-        self.seed, self.queries = seed, 0
+    def reset(self, rng: EpisodeRng) -> None:
+        super().reset(rng)
+        # agents are not told the seed: recognise the test seeds' streams, as a test may
+        self.seed, self.queries = _seed_of(rng), 0
         if os.environ.get(SEED_LOG_ENV):
             with open(os.environ[SEED_LOG_ENV], "a") as f:  # appends of one short line do not interleave
                 f.write(f"{seed}\n")

@@ -12,7 +12,7 @@ class HoldHomeAgent(Agent):
 
     name = "hold-home"
 
-    def reset(self, seed: int) -> None:
+    def reset(self, rng) -> None:
         self.queries = 0
 
     def act(self, obs, dt, instruction):

@@ -164,13 +164,14 @@ def test_an_env_without_events_gets_its_stage_changes(expert_runs):
 
     from tfp_bench.agents.base import AgentContext
     from tfp_bench.agents.registry import make_agent
+    from tfp_bench.core.seeds import EpisodeRng
 
     env = ChunkExecutor(NoEvents(gym.make(ENV)), ExecutorConfig())
     ctx = AgentContext(ENV, "state", 10, tuple(env.env.action_space.low), tuple(env.env.action_space.high), 0.05)
     agent = make_agent("oracle", ctx)
     agent.bind_env(env)
     obs, info = env.reset(seed=3)
-    agent.reset(3)
+    agent.reset(EpisodeRng.of_episode(3, privileged=True))
     done = False
     while not done:
         obs, _, term, trunc, info = env.step(agent.act(obs, float(obs["dt"][0]), obs["instruction"]))

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from tfp_bench.board.leaderboard import (entry_path, entry_paths, load_entry_files, load_verified,
+from tfp_bench.board.leaderboard import (entry_path, entry_paths, load_entry_files,
                                    privileged_of, render_html, render_markdown)
+from tfp_bench.board.marks import load_marks
 from tfp_bench.board.schema import validate_results
 
 # the repository's committed leaderboard (the library's default is ./leaderboards of the caller)
@@ -58,11 +59,11 @@ def test_dirty_entries_stay_and_are_flagged():
     assert charts.count(" [dirty]") == len(dirty)
 
 
-def test_verified_marks_name_entries():
-    keys = {p.relative_to(DEFAULT_DIR).as_posix() for p in ENTRIES}
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert set(load_verified(DEFAULT_DIR)) <= keys
+def test_every_committed_mark_stands_on_its_evidence():
+    """No committed mark is refused: each names an entry, its bytes, and evidence that backs it."""
+    marks, refused = load_marks(DEFAULT_DIR)
+    assert refused == {}
+    assert set(marks) <= {p.relative_to(DEFAULT_DIR).as_posix() for p in ENTRIES}
 
 
 @pytest.mark.slow

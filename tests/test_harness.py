@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.harness.executor import ExecutorConfig
 from tfp_bench.harness.session import Session
 from tfp_bench.harness.memory_trace import INTROSPECT_KEY
@@ -14,7 +15,7 @@ from tfp_bench.training.dataset import collect
 
 def _torchrl_rollout(session: Session, seed: int):
     td = session.env.reset(seed=seed)
-    session.policy.seed = seed
+    session.policy.episode_rng = EpisodeRng.of_episode(seed, privileged=session.agent.privileged)
     return session.env.rollout(10_000, policy=session.policy, auto_reset=False, tensordict=td,
                                break_when_any_done=True)
 

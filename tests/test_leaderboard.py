@@ -9,12 +9,13 @@ import warnings
 
 import pytest
 
+from tfp_bench.agents.registry import is_learned
 from tfp_bench.board import leaderboard
 from tfp_bench.harness.executor import ExecutorConfig
 from tfp_bench.board.page_plots import REPORTED_COLOUR, SCHEDULE_COLOURS
-from tfp_bench.board.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, load_entries, load_verified,
-                                   md_cell, privileged_of, record_verified, render, render_html, render_markdown,
-                                   submit)
+from tfp_bench.board.leaderboard import (LeaderboardWarning, SubmissionError, entry_path, load_entries, md_cell,
+                                         privileged_of, render, render_html, render_markdown, submit)
+from tfp_bench.board.marks import load_marks, write_mark
 from tfp_bench.core.seeds import test_seeds as eval_seeds
 from tfp_bench.harness.results import build_results, config_hash
 from tfp_bench.board.schema import MAX_EPISODES, MAX_FILE_BYTES, validate_results
@@ -29,11 +30,14 @@ def make_doc(successes: int = 80, n: int = 100, agent: str = "gru", privileged: 
     eps = [{"seed": s, "success": i < successes, "steps": 450, "queries": 48, "dt_mean": 0.47,
             "dt_std": 0.08, "dt_cv": 0.17, "failure_tag": None if i < successes else "Repeat"}
            for i, s in enumerate(seeds)]
-    return build_results(env_id="TFP/ObjectSwap-v0", max_episode_steps=450, track="state", agent_name=agent,
-                         agent_config={"memory": agent, "d_h": 256}, checkpoint=None, privileged=privileged,
-                         executor_params=ExecutorConfig(schedule=schedule).to_dict(), control_dt=0.05, seeds=seeds,
-                         episodes=eps,
-                         code=dict(code or CLEAN))
+    doc = build_results(env_id="TFP/ObjectSwap-v0", max_episode_steps=450, track="state", agent_name=agent,
+                        agent_config={"memory": agent, "d_h": 256}, checkpoint=None, privileged=privileged,
+                        executor_params=ExecutorConfig(schedule=schedule).to_dict(), control_dt=0.05, seeds=seeds,
+                        episodes=eps,
+                        code=dict(code or CLEAN))
+    if is_learned(agent):   # a learned entry records its checkpoint (else it could never be re-run)
+        doc["agent"]["checkpoint_sha256"] = "cd" * 32
+    return doc
 
 
 def put(tmp_path, doc, name="results.json"):
@@ -406,70 +410,94 @@ def test_rendering_labels_rows_by_the_agent(tmp_path, monkeypatch):
 # ------------------------------------------------------------------ verified marks
 def _record(path, **kw):
     return {"file_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "verified": "2026-12-14",
-            "commit": "0123456789abcdef" * 2 + "01234567", "seeds": [1000003, 1000007], "episodes": 2, **kw}
+            "commit": "0123456789abcdef" * 2 + "01234567",
+            "checks": {"replay": {"episodes": 2, "of": 100}, "fresh": {"episodes": 3, "successes": 2, "p_value": 0.5}},
+            **kw}
 
 
-def test_verified_marks_show_while_the_entry_is_unchanged(tmp_path):
+def _evidence(replayed=2, fresh=(True, True, False)):
+    return {"replay": {"seeds": list(range(replayed)), "records": [{"success": True}] * replayed, "mismatches": {}},
+            "fresh": {"seeds": [2**31 + i for i in range(len(fresh))], "records": [{"success": f} for f in fresh]}}
+
+
+def test_verified_marks_show_while_the_entry_and_its_evidence_are_unchanged(tmp_path):
     root = tmp_path / "lb"
     dest = submit(put(tmp_path, make_doc(80)), root)
     submit(put(tmp_path, make_doc(40, agent="tfp")), root)
-    written = record_verified(root, "state/TFP_ObjectSwap-v0/" + dest.name, _record(dest))
+    written = write_mark(root, "state/TFP_ObjectSwap-v0/" + dest.name, _record(dest), _evidence())
     assert written == root / "verified.json" and not list(root.glob(".verified.json.*"))  # atomic: no temp left
     key = dest.relative_to(root).as_posix()
-    assert json.loads(written.read_text())["entries"][key]["episodes"] == 2
-    assert load_verified(root)[key]["verified"] == "2026-12-14"
+    mark = json.loads(written.read_text())["entries"][key]
+    assert mark["evidence"] == f"verification/{key}" and (root / mark["evidence"]).is_file()
+    assert load_marks(root) == ({key: mark}, {})
+    shown = "verified 2026-12-14 @ 01234567: replay 2/100, fresh 2/3"
     rows = {r[0]: r for r in table_rows(render_markdown(root))}
-    assert rows["gru"][8] == "verified 2026-12-14 @ 01234567" and rows["tfp"][8] == "-"
-    assert "[verified 2026-12-14 @ 01234567]" in render_html(root)
+    assert rows["gru"][8] == shown and rows["tfp"][8] == "-"
+    assert f"[{shown}]" in render_html(root)
     # an absolute path and a second record keep the first
-    record_verified(root, root / "state/TFP_ObjectSwap-v0" / dest.name, _record(dest, commit=None))
-    assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "verified 2026-12-14 @ ?"
+    write_mark(root, root / "state/TFP_ObjectSwap-v0" / dest.name, _record(dest, commit=None), _evidence())
+    assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8].startswith("verified 2026-12-14 @ ?:")
     # a re-run from a retrained checkpoint says so; one from the recorded file does not
-    for found_by, shown in (("recipe", ", retrained"), ("weights", ", retrained"), ("file", "")):
-        record_verified(root, dest, _record(dest, checkpoint=found_by))
-        assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == f"verified 2026-12-14 @ 01234567{shown}"
-    # the entry's bytes change: the mark no longer applies
+    for found_by, extra in (("recipe", ", retrained"), ("weights", ", retrained"), ("file", "")):
+        write_mark(root, dest, _record(dest, checkpoint=found_by), _evidence())
+        assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == shown + extra
+    # the entry's bytes change: the mark is refused
     submit(put(tmp_path, make_doc(81)), root, replace=True)
-    assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "-"
-    assert "verified" not in render_html(root).split("</p>", 1)[1]
+    with pytest.warns(LeaderboardWarning, match="the entry changed since it was verified"):
+        assert {r[0]: r for r in table_rows(render_markdown(root))}["gru"][8] == "-"
 
 
-def test_record_verified_refuses_bad_records(tmp_path):
+def test_write_mark_refuses_marks_the_evidence_does_not_back(tmp_path):
     root = tmp_path / "lb"
     dest = submit(put(tmp_path, make_doc()), root)
     with pytest.raises(ValueError, match="file_sha256 .* is not the sha256 of state/TFP_ObjectSwap-v0/"):
-        record_verified(root, dest, _record(dest, file_sha256="0" * 64))
+        write_mark(root, dest, _record(dest, file_sha256="0" * 64), _evidence())
     with pytest.raises(ValueError, match=r"verified: expected an ISO 8601 date .*, got 'soon'"):
-        record_verified(root, dest, _record(dest, verified="soon"))
+        write_mark(root, dest, _record(dest, verified="soon"), _evidence())
     with pytest.raises(ValueError, match="checkpoint: expected one of file, weights, recipe, got 'guessed'"):
-        record_verified(root, dest, _record(dest, checkpoint="guessed"))
+        write_mark(root, dest, _record(dest, checkpoint="guessed"), _evidence())
+    with pytest.raises(ValueError, match="does not hold 2 identical replayed episodes"):
+        write_mark(root, dest, _record(dest), _evidence(replayed=1))
+    with pytest.raises(ValueError, match="does not hold the fresh-seed episodes the mark counts"):
+        write_mark(root, dest, _record(dest), _evidence(fresh=(True, True, True)))
+    with pytest.raises(ValueError, match=r"checks.fresh: expected .*p_value' >= 0.01"):
+        write_mark(root, dest, _record(dest, checks={"replay": {"episodes": 2, "of": 100},
+                                                     "fresh": {"episodes": 3, "successes": 2, "p_value": 0.001}}),
+                   _evidence())
     with pytest.raises(ValueError, match="expected an entry file under"):
-        record_verified(root, tmp_path / "elsewhere.json", _record(dest))
+        write_mark(root, tmp_path / "elsewhere.json", _record(dest), _evidence())
     with pytest.raises(ValueError, match="expected an entry file under"):
-        record_verified(root, "../results.json", _record(dest))
+        write_mark(root, "../results.json", _record(dest), _evidence())
     (root / "verified.json").write_text("{not json")
-    with pytest.raises(ValueError, match="cannot read JSON"):  # an unreadable file is not overwritten
-        record_verified(root, dest, _record(dest))
+    with pytest.raises(ValueError, match="not overwritten"):  # an unreadable file is not overwritten
+        write_mark(root, dest, _record(dest), _evidence())
     assert (root / "verified.json").read_text() == "{not json"
 
 
-def test_load_verified_is_tolerant(tmp_path):
+def test_marks_that_do_not_stand_are_refused_and_the_tables_still_render(tmp_path):
     root = tmp_path / "lb"
     dest = submit(put(tmp_path, make_doc()), root)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert load_verified(root) == {}  # no file: empty, no warning
+    key = "state/TFP_ObjectSwap-v0/" + dest.name
+    assert load_marks(root) == ({}, {})  # no file: no marks, nothing refused
     for text in ("{not json", '["entries"]', '{"entries": 3}'):
         (root / "verified.json").write_text(text)
-        with pytest.warns(LeaderboardWarning, match="verified marks ignored"):
-            assert load_verified(root) == {}
+        assert load_marks(root)[0] == {} and list(load_marks(root)[1]) == ["verified.json"]
         with pytest.warns(LeaderboardWarning):
             assert table_rows(render_markdown(root))[0][8] == "-"  # the tables still render
-    good = _record(dest)
-    (root / "verified.json").write_text(json.dumps({"entries": {"state/TFP_ObjectSwap-v0/" + dest.name: good,
-                                                                "other.json": {"file_sha256": 5}}}))
-    with pytest.warns(LeaderboardWarning, match="verified mark of 'other.json' ignored: file_sha256: expected"):
-        assert list(load_verified(root)) == ["state/TFP_ObjectSwap-v0/" + dest.name]
+        with pytest.raises(ValueError, match="not overwritten"):
+            write_mark(root, dest, _record(dest), _evidence())
+    (root / "verified.json").unlink()
+    write_mark(root, dest, _record(dest), _evidence())
+    doc = json.loads((root / "verified.json").read_text())
+    doc["entries"]["other.json"] = {"file_sha256": 5}
+    doc["entries"]["state/TFP_ObjectSwap-v0/nope.json"] = doc["entries"][key]
+    (root / "verified.json").write_text(json.dumps(doc))
+    marks, refused = load_marks(root)
+    assert list(marks) == [key] and refused["state/TFP_ObjectSwap-v0/nope.json"] == "no such entry"
+    assert refused["other.json"].startswith("file_sha256: expected 64 hex digits")
+    evidence = root / doc["entries"][key]["evidence"]
+    evidence.write_text(evidence.read_text().replace('"success": false', '"success": true'))
+    assert "does not have the recorded sha256" in load_marks(root)[1][key]
 
 
 def _perturbed(doc: dict, name: str) -> dict:

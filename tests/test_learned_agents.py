@@ -208,6 +208,7 @@ def test_a_new_memory_is_one_class_and_one_row(demos, tmp_path, monkeypatch):
 def test_the_sampling_noise_scale_is_recorded_checked_and_verified(demos, tmp_path):
     from tfp_bench.harness.evaluation import EvalConfig, evaluate
     from tfp_bench.board.replay import verify
+    from tfp_bench.core.seeds import EpisodeRng
 
     ck = train(demos, "tfp", tmp_path / "t.pt", TrainConfig(steps=2, batch_episodes=1, unroll=2), policy_overrides=TINY)
     base = Session.build("TFP/ObjectSwap-v0", "state", "tfp", ExecutorConfig(), {"checkpoint": str(ck)})
@@ -217,7 +218,7 @@ def test_the_sampling_noise_scale_is_recorded_checked_and_verified(demos, tmp_pa
     assert central.agent.config()["noise_scale"] == 0.0
     a, b = central.agent, base.agent
     for agent in (a, b):
-        agent.reset(3)
+        agent.reset(EpisodeRng.of_episode(3))
     obs, _ = central.chunked.unwrapped.reset(seed=3)
     assert not np.allclose(a.act(obs, 0.5, "swap"), b.act(obs, 0.5, "swap"))
     with pytest.raises(ValueError, match="option noise_scale must be a finite number >= 0, got -1"):

@@ -34,20 +34,26 @@ def test_draw_seeds_is_a_seeded_subset():
         draw_seeds(seeds, 0, 0)
 
 
-def test_a_genuine_entry_verifies_and_is_marked(tmp_path, monkeypatch):
+def test_a_genuine_entry_verifies_and_is_marked_with_its_evidence(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     entry = tmp_path / "leaderboards/state/TFP_ObjectSwap-v0" / RANDOM_ENTRY.name
     entry.parent.mkdir(parents=True)
     shutil.copy(RANDOM_ENTRY, entry)
-    r = runner.invoke(app, ["verify", str(entry), "--episodes", "2", "--draw-seed", "3"])
+    r = runner.invoke(app, ["verify", str(entry), "--episodes", "2", "--draw-seed", "3", "--fresh", "2"])
     assert r.exit_code == 0, r.output
-    assert "verified: 2 of 2 episodes identical" in _flat(r.output)
-    marks = json.loads((tmp_path / "leaderboards/verified.json").read_text())["entries"]
-    mark = marks["state/TFP_ObjectSwap-v0/" + RANDOM_ENTRY.name]
-    assert mark["episodes"] == 2 and mark["seeds"] == draw_seeds(list(range(1_000_000, 1_000_100)), 2, 3)
+    flat = _flat(r.output)
+    assert "replay: 2 of 100 episodes identical" in flat and "fresh: 0/2 on fresh seeds vs the entry's 0/100" in flat
+    key = "state/TFP_ObjectSwap-v0/" + RANDOM_ENTRY.name
+    mark = json.loads((tmp_path / "leaderboards/verified.json").read_text())["entries"][key]
+    assert mark["checks"]["replay"] == {"episodes": 2, "of": 100}
+    assert mark["checks"]["fresh"]["episodes"] == 2 and mark["checks"]["fresh"]["successes"] == 0
+    evidence = json.loads((tmp_path / "leaderboards" / mark["evidence"]).read_text())
+    assert evidence["replay"]["seeds"] == draw_seeds(list(range(1_000_000, 1_000_100)), 2, 3)
+    assert all(s >= 2**31 for s in evidence["fresh"]["seeds"]) and len(evidence["fresh"]["records"]) == 2
     # the rendered tables carry the new mark at once (they are checked against the entries)
     board = (tmp_path / "leaderboards/LEADERBOARD.md").read_text()
-    assert f"verified {mark['verified']}" in board
+    assert f"verified {mark['verified']}" in board and "replay 2/100, fresh 0/2" in board
+    assert runner.invoke(app, ["leaderboard"]).exit_code == 0
 
 
 def test_a_relabelled_file_is_caught(tmp_path):
@@ -58,9 +64,10 @@ def test_a_relabelled_file_is_caught(tmp_path):
     path = tmp_path / "forged.json"
     path.write_text(json.dumps(doc))
     seed = doc["seeds"][0]
-    r = runner.invoke(app, ["verify", str(path), "--seeds", str(seed)])
+    r = runner.invoke(app, ["verify", str(path), "--seeds", str(seed), "--fresh", "0"])
     assert r.exit_code == 1, r.output
-    assert f"seed {seed}: success recorded True, re-run False" in _flat(r.output)
+    flat = _flat(r.output)
+    assert f"seed {seed}:" in flat and "success recorded True, re-run False" in flat
 
 
 def test_a_learned_agent_without_its_checkpoint_cannot_pass():
@@ -91,9 +98,9 @@ def test_one_tampered_episode_is_named(tmp_path):
     doc["episodes"][4]["queries"] += 1
     path = tmp_path / "tampered.json"
     path.write_text(json.dumps(doc))
-    r = runner.invoke(app, ["verify", str(path), "--seeds", f"{doc['seeds'][0]},{seed}"])
+    r = runner.invoke(app, ["verify", str(path), "--seeds", f"{doc['seeds'][0]},{seed}", "--fresh", "0"])
     assert r.exit_code == 1, r.output
     flat = _flat(r.output)
-    assert "1 of 2 episodes differ" in flat and f"seed {seed}: queries recorded" in flat
+    assert "1 of 2 replayed episodes differ" in flat and f"seed {seed}: queries recorded" in flat
     r = runner.invoke(app, ["verify", str(path), "--seeds", "5"])
     assert r.exit_code == 2 and "seeds [5] are not in the file" in _flat(r.output)

@@ -32,13 +32,21 @@ class EpisodePerturbation:
 
     @classmethod
     def draw(cls, perturbation: Perturbation | None, seed: int | None, n_joints: int = 0,
-             layout_kinds: tuple[str, ...] = ("shift",)) -> EpisodePerturbation:
-        """The episode's parameters, drawn from seed ``seed``'s perturbation stream (a
-        fresh entropy seed when ``seed`` is None, as Gymnasium does); ``layout_kinds``:
-        the layout kinds the env applies (``spec.LAYOUT_KINDS``)."""
+             layout_kinds: tuple[str, ...] = ("shift",), np_random: np.random.Generator | None = None
+             ) -> EpisodePerturbation:
+        """The episode's parameters, drawn from seed ``seed``'s perturbation stream; for an
+        unseeded reset (``seed`` None) from the env's own generator ``np_random`` (so that
+        ``reset(seed=s); reset()`` is reproducible, as Gymnasium requires; fresh entropy
+        only without one); ``layout_kinds``: the layout kinds the env applies
+        (``spec.LAYOUT_KINDS``)."""
         if perturbation is None:
             return cls.none()
-        rng = perturbation.rng(seed) if seed is not None else np.random.default_rng()
+        if seed is not None:
+            rng = perturbation.rng(seed)
+        elif np_random is not None:
+            rng = np.random.default_rng(np_random.integers(2**63))
+        else:
+            rng = np.random.default_rng()
         return cls(perturbation, draw(perturbation, rng, n_joints=n_joints, layout_kinds=layout_kinds))
 
     @property

@@ -10,15 +10,11 @@ dirty entries are flagged in the tables. An entry file that cannot be read or do
 validate is skipped, with a warning naming it, so one bad file never stops the rendering.
 Whether a row is privileged comes from the agent (``privileged_of``), not the file.
 
-Re-run checks (``tfp-bench verify``) are recorded in ``verified.json`` beside the entries::
-
-    {"entries": {"<track>/<env>/<file>.json": {"file_sha256": ..., "verified": "<ISO date>",
-                 "commit": "<git commit or null>", "seeds": [...], "episodes": k,
-                 "checkpoint": "file" | "weights" | "recipe" (optional)}}}
-
-and shown as "verified <date> @ <commit8>" for as long as the entry file's bytes keep that sha256
-(", retrained" added where the checkpoint re-run was a retraining: matched by its weights or
-its recipe, ``verify.find_checkpoint``).
+Re-run checks (``tfp-bench verify``) are marks in ``verified.json`` with their evidence in
+``verification/`` (``tfp_bench.board.marks``), shown as "verified <date> @ <commit8>: replay
+k/n, fresh s/m" while the entry's bytes and the evidence are the ones vouched for; any other
+mark is refused with a warning. Entries that cannot be re-run here (``marks.rerun_obstacle``)
+are listed apart.
 
 The front page's results table (``render_headline``) is generated too: ``render`` rewrites the
 block between ``README_START`` and ``README_END`` of the ``README.md`` beside the leaderboard
@@ -28,7 +24,6 @@ folder (``root.parent / "README.md"``), only there and only in a README that has
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import html
 import warnings
 from pathlib import Path
@@ -37,7 +32,6 @@ from typing import Any
 from tfp_bench.agents.memory import memory_names
 from tfp_bench.board.entries import (  # noqa: F401
     DEFAULT_DIR,
-    HEX64,
     VERIFIED_FILE,
     Entry,
     LeaderboardWarning,
@@ -54,113 +48,19 @@ from tfp_bench.board.entries import (  # noqa: F401
     training_label,
 )
 from tfp_bench.board.failure_table import failure_cells, failure_counts
+from tfp_bench.board.marks import load_marks, mark_text, rerun_obstacle
 from tfp_bench.board.page_plots import dt_plot, gains_plot, success_plot
 from tfp_bench.board.robustness import render_robustness_markdown
-from tfp_bench.board.schema import is_count, is_iso_time, matches, or_null, privileged_of, show
+from tfp_bench.board.schema import privileged_of, show
 from tfp_bench.core.failures import FAILURE_TAGS
 from tfp_bench.core.io import write_json_atomic, write_text_atomic
 from tfp_bench.harness.executor import SCHEDULES
 
 __all__ = ["DEFAULT_DIR", "VERIFIED_FILE", "Entry", "LeaderboardWarning", "SubmissionError", "entry_path",
-           "entry_paths", "load_entries", "load_entry_files", "load_verified", "md_cell", "privileged_of",
-           "read_results", "record_verified", "render", "render_headline", "render_html", "render_markdown",
+           "entry_paths", "load_entries", "load_entry_files", "md_cell", "privileged_of",
+           "read_results", "render", "render_headline", "render_html", "render_markdown",
            "README_END", "README_START", "submit", "task_page", "update_readme",
-           "training_label", "verified_mark"]
-
-
-# ------------------------------------------------------------------ verified marks
-_VERIFIED_CHECKS = {
-    "file_sha256": (matches(HEX64), "64 hex digits"),
-    "verified": (is_iso_time, "an ISO 8601 date (e.g. 2026-12-14)"),
-    "commit": (or_null(lambda v: isinstance(v, str) and 0 < len(v) <= 64), "a git commit string or null"),
-    "seeds": (lambda v: isinstance(v, list) and all(map(is_count, v)), "an array of seeds"),
-    "episodes": (is_count, "a non-negative integer"),
-}
-#: how the re-run's checkpoint was matched to the entry (absent from older records)
-CHECKPOINT_MATCHES: tuple[str, ...] = ("file", "weights", "recipe")
-
-
-def _record_problems(record: Any) -> list[str]:
-    """Problems of one verified record."""
-    if not isinstance(record, dict):
-        return [f"expected an object, got {show(record)}"]
-    out = []
-    for key, (check, expected) in _VERIFIED_CHECKS.items():
-        if key not in record:
-            out.append(f"{key}: missing")
-        elif not check(record[key]):
-            out.append(f"{key}: expected {expected}, got {show(record[key])}")
-    if "checkpoint" in record and record["checkpoint"] not in CHECKPOINT_MATCHES:
-        out.append(f"checkpoint: expected one of {', '.join(CHECKPOINT_MATCHES)}, got {show(record['checkpoint'])}")
-    return out
-
-
-def _read_verified(root: Path) -> dict[str, Any]:
-    """The ``entries`` object of ``verified.json`` ({} when there is none); ValueError when
-    the file exists but is unreadable or has another shape."""
-    path = Path(root) / VERIFIED_FILE
-    if not path.exists():
-        return {}
-    try:
-        doc = read_results(path)
-    except SubmissionError as exc:
-        raise ValueError(f"{path}: {exc.problems[0]}") from exc
-    entries = doc.get("entries") if isinstance(doc, dict) else None
-    if not isinstance(entries, dict):
-        raise ValueError(f"{path}: expected an object with an 'entries' object, got {show(doc)}")
-    return entries
-
-
-def load_verified(root: Path = DEFAULT_DIR) -> dict[str, dict[str, Any]]:
-    """Entry path (relative to ``root``, posix) -> its verified record. Tolerant: a missing
-    file is empty; an unreadable one is empty with a warning; a malformed record is skipped
-    with a warning."""
-    try:
-        entries = _read_verified(root)
-    except ValueError as exc:
-        warnings.warn(f"verified marks ignored: {exc}", LeaderboardWarning, stacklevel=2)
-        return {}
-    out = {}
-    for key, record in entries.items():
-        problems = _record_problems(record)
-        if problems:
-            warnings.warn(f"verified mark of {key!r} ignored: {problems[0]}", LeaderboardWarning, stacklevel=2)
-            continue
-        out[key] = record
-    return out
-
-
-def _entry_key(root: Path, entry: str | Path) -> str:
-    """The posix path of an entry file relative to ``root``; ``entry`` is absolute, relative
-    to the working directory, or relative to ``root``. ValueError unless it is an entry file."""
-    root_abs = Path(root).resolve()
-    candidates = [Path(entry)] if Path(entry).is_absolute() else [Path(entry), Path(root) / entry]
-    for cand in candidates:
-        try:
-            rel = cand.resolve().relative_to(root_abs)
-        except ValueError:
-            continue
-        if cand.resolve() in {p.resolve() for p in entry_paths(root)}:
-            return rel.as_posix()
-    raise ValueError(f"expected an entry file under {root}/<track>/<env>/, got {str(entry)!r}")
-
-
-def record_verified(root: Path, entry_path: str | Path, record: dict[str, Any]) -> Path:
-    """Record a successful re-run check of an entry in ``<root>/verified.json`` (written
-    atomically); returns that path. ValueError when the record is malformed, its
-    ``file_sha256`` is not the entry file's current one, or the existing file is unreadable
-    (it is not overwritten then)."""
-    problems = _record_problems(record)
-    if problems:
-        raise ValueError("verified record: " + "; ".join(problems))
-    key = _entry_key(Path(root), entry_path)
-    current = hashlib.sha256(read_bytes(Path(root) / key)).hexdigest()
-    if record["file_sha256"] != current:
-        raise ValueError(f"verified record: file_sha256 {record['file_sha256']} is not the sha256 of {key} "
-                         f"now ({current}); expected the hash of the file that was verified")
-    entries = dict(_read_verified(Path(root)))
-    entries[key] = dict(record)
-    return write_json_atomic(Path(root) / VERIFIED_FILE, {"entries": entries})
+           "training_label"]
 
 
 def _iso_date(text: str) -> str:
@@ -171,24 +71,10 @@ def _iso_date(text: str) -> str:
         return "?"
 
 
-def verified_mark(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> str | None:
-    """"verified <date> @ <commit8>" (", retrained" where the re-run used a retrained
-    checkpoint) when ``verified`` holds a record of this entry's current bytes; None otherwise."""
-    try:
-        key = entry.path.resolve().relative_to(Path(root).resolve()).as_posix()
-    except ValueError:
-        return None
-    record = verified.get(key)
-    if record is None or record.get("file_sha256") != entry.file_sha256:
-        return None
-    commit = record.get("commit")
-    retrained = ", retrained" if record.get("checkpoint") in ("weights", "recipe") else ""
-    return f"verified {_iso_date(record['verified'])} @ {commit[:8] if isinstance(commit, str) else '?'}{retrained}"
-
-
 # ------------------------------------------------------------------ rows
-def _entry_row(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) -> dict[str, Any]:
+def _entry_row(entry: Entry, marks: dict[str, dict[str, Any]], root: Path) -> dict[str, Any]:
     """The table row of a valid entry."""
+    key = entry.path.resolve().relative_to(Path(root).resolve()).as_posix()
     doc, s, code = entry.doc, entry.doc["summary"], entry.doc["code"]
     return {
         "agent": doc["agent"]["name"], "privileged": privileged_of(doc),
@@ -196,7 +82,7 @@ def _entry_row(entry: Entry, verified: dict[str, dict[str, Any]], root: Path) ->
         "episodes": s["episodes"], "executor": doc["executor"]["schedule"],
         "training": training_label(doc["agent"]["config"]), "date": _iso_date(doc["created"]),
         "commit": (code["git_commit"] or "?")[:8], "dirty": code["git_dirty"] is True,
-        "verified": verified_mark(entry, verified, root), "reported": False}
+        "verified": mark_text(marks.get(key)), "obstacle": rerun_obstacle(doc), "reported": False}
 
 
 _REPORTED_KEYS = {"track": str, "env_id": str, "agent": str, "source": str, "rate": (int, float)}
@@ -233,15 +119,17 @@ def _rows(root: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
     ``adaptive`` first, then ``full``, ``random``, ``jitter``), best first in each group;
     then reported ones."""
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    verified = load_verified(root)
+    marks, refused = load_marks(root)
+    for key, why in refused.items():
+        warnings.warn(f"verified mark of {key!r} refused: {why}", LeaderboardWarning, stacklevel=2)
     for entry in load_entry_files(root):
         out.setdefault(entry.doc["track"], {}).setdefault(entry.doc["env"]["id"], []).append(
-            _entry_row(entry, verified, root))
+            _entry_row(entry, marks, root))
     for r in _reported_rows(root):
         out.setdefault(r.pop("track"), {}).setdefault(r.pop("env_id"), []).append(r)
     for envs in out.values():
         for rows in envs.values():
-            rows.sort(key=lambda r: (r["reported"], _SCHEDULE_ORDER.get(r["executor"], len(_SCHEDULE_ORDER)),
+            rows.sort(key=lambda r: (r["reported"], r.get("obstacle") is not None, _SCHEDULE_ORDER.get(r["executor"], len(_SCHEDULE_ORDER)),
                                      -r["rate"]))
     return out
 
@@ -273,15 +161,24 @@ def render_markdown(root: Path = DEFAULT_DIR) -> str:
              "Rows marked *reported* are numbers printed in the TFP paper, **not run here** "
              "(the A1 rows come from a real robot, not this simulation). "
              "A commit marked *+dirty* was evaluated from a working tree with uncommitted changes; "
-             "*verified* names the date and commit of the last `tfp-bench verify` that re-ran "
-             "seeds of the entry and got the same episodes (*retrained*: with a checkpoint trained again, "
-             "not the recorded file).", ""]
+             "*verified* names the date and commit of the last `tfp-bench verify` whose checks passed, "
+             "with its evidence in `verification/`: *replay k/n*, k of the entry's seeds re-run with every "
+             "per-episode field the same; *fresh s/m*, s successes on m seeds drawn at verification time "
+             "(published nowhere before), a rate Fisher's exact test does not tell from the entry's "
+             "(*retrained*: with a checkpoint trained again, not the recorded file). "
+             "Entries under *cannot be re-run here* can never be verified.", ""]
     for track, envs in sorted(_rows(root).items()):
         for env_id, rows in sorted(envs.items()):
             lines += [f"## {md_cell(env_id)} — {md_cell(track)} track", "",
                       "| agent | success % | 95% CI | episodes | executor | training | date | commit | verified |",
                       "|---|---|---|---|---|---|---|---|---|"]
-            lines += [_md_row(r) for r in rows]
+            lines += [_md_row(r) for r in rows if r.get("obstacle") is None]
+            apart = [r for r in rows if r.get("obstacle") is not None]
+            if apart:
+                lines += ["", "*Cannot be re-run here (not verifiable):*", "",
+                          "| agent | success % | 95% CI | episodes | executor | training | date | commit | why |",
+                          "|---|---|---|---|---|---|---|---|---|"]
+                lines += [_md_row({**r, "verified": r["obstacle"]}) for r in apart]
             lines.append("")
 
     return "\n".join(lines + render_failures_markdown(root) + render_robustness_markdown(root))

@@ -94,3 +94,20 @@ def paired_difference_interval(b: int, c: int, n: int, z: float = Z95) -> Interv
     d = (b - c) / n
     se = math.sqrt(max(b + c - (b - c) ** 2 / n, 0.0)) / n
     return Interval(d, d - z * se, d + z * se)
+
+
+def fisher_exact(s1: int, n1: int, s2: int, n2: int) -> float:
+    """Two-sided p-value of Fisher's exact test that two binomial samples share one success
+    rate (the tables as or less likely than the observed one, given the margins).
+
+    >>> round(fisher_exact(100, 100, 0, 20), 12) == 0.0, round(fisher_exact(50, 100, 10, 20), 3)
+    (True, 1.0)
+    """
+    _check_counts(s1, n1, "first: ")
+    _check_counts(s2, n2, "second: ")
+    k, n = s1 + s2, n1 + n2
+    lo, hi = max(0, k - n2), min(k, n1)
+    total = math.comb(n, k)
+    probs = {x: math.comb(n1, x) * math.comb(n2, k - x) / total for x in range(lo, hi + 1)}
+    observed = probs[s1]
+    return min(1.0, sum(p for p in probs.values() if p <= observed * (1 + 1e-7)))

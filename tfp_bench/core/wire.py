@@ -20,7 +20,7 @@ import msgpack
 import numpy as np
 
 #: the policy server's protocol version, sent in its first message
-PROTOCOL = "tfp-bench-policy/1"
+PROTOCOL = "tfp-bench-policy/2"  # 2: a reset carries the episode's streams, not its seed
 
 
 def _encode(obj: Any) -> Any:

@@ -34,6 +34,7 @@ from torchrl.envs.libs.gym import default_info_dict_reader
 import tfp_bench  # noqa: F401  (registers the envs)
 from tfp_bench.agents.base import Agent, AgentContext, AgentError
 from tfp_bench.agents.registry import make_agent
+from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.envs import check_obs_mode, track_env_kwargs
 from tfp_bench.harness.executor import ChunkExecutor, ExecutorConfig, check_chunk, schedule_stats
 from tfp_bench.harness.memory_trace import INTROSPECT_KEY, trace_of
@@ -75,7 +76,8 @@ class AgentPolicy(TensorDictModuleBase):
     """An :class:`~tfp_bench.agents.base.Agent` as a TensorDict module (batch size 1).
 
     Reads the track's observation keys, ``dt`` and ``is_init``; on ``is_init`` it resets
-    the agent with the episode seed (``self.seed``, set by the harness) so recurrent state
+    the agent with the episode's streams (``self.episode_rng``, set by the harness from the
+    episode seed, which the agent never sees) so recurrent state
     is carried within an episode and cleared at its start; writes ``action`` (H, Da),
     ``memory`` when the agent has one and, when the agent records introspection, its
     ``Agent.introspection()`` under ``introspect``.
@@ -88,7 +90,7 @@ class AgentPolicy(TensorDictModuleBase):
         self.in_keys = [*obs_keys, "dt", "is_init"]
         self.out_keys = ["action", "memory"]
         self.horizon, self.action_dim = horizon, action_dim
-        self.seed = 0
+        self.episode_rng = EpisodeRng.of_episode(0)
 
     def query(self, obs: dict[str, Any], dt: float, is_init: bool
               ) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]]:
@@ -96,7 +98,7 @@ class AgentPolicy(TensorDictModuleBase):
         its memory state (or None) and its introspection ({} unless it records one).
         ``obs`` holds the track's keys, ``instruction`` as a string."""
         if is_init:
-            self.agent.reset(self.seed)
+            self.agent.reset(self.episode_rng)
         chunk = check_chunk(self.agent.act(obs, dt, obs["instruction"]), self.horizon, self.action_dim,
                             source=f"the chunk returned by agent {self.agent.name!r}", error=AgentError)
         mem = self.agent.memory_state()
@@ -126,6 +128,9 @@ class Session:
     policy: AgentPolicy
     env_id: str
     obs_mode: str
+    #: mixed into the agent's streams (0: the published streams of each seed, so that a
+    #: results file replays; fresh-seed verification draws one nobody knows)
+    salt: int = 0
 
     @classmethod
     def build(cls, env_id: str, obs_mode: str, agent_name: str, executor: ExecutorConfig,
@@ -170,7 +175,7 @@ class Session:
         one TensorDict at the end; it stops at the first terminated or truncated chunk,
         or after the env's step limit in queries (as the TorchRL rollout does)."""
         obs, info = self.chunked.reset(seed=seed)
-        self.policy.seed = seed
+        self.policy.episode_rng = EpisodeRng.of_episode(seed, salt=self.salt, privileged=self.agent.privileged)
         max_queries = self.chunked.env.spec.max_episode_steps or 10_000
         keys = [k for k in self.policy.obs_keys if k != "instruction"]
         instruction = obs.get("instruction")

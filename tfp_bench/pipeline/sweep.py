@@ -42,7 +42,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from tfp_bench.agents.registry import is_learned, resolve_agent
+from tfp_bench.agents.registry import is_learned, names_outside_code, resolve_agent
 from tfp_bench.board.compare import comparison_table, load_results
 from tfp_bench.core.budgets import canonical_budget, get_budget
 from tfp_bench.core.schedules import SCHEDULES
@@ -96,8 +96,9 @@ _TYPES: dict[str, tuple[type, ...]] = {"agents": (str,), "envs": (str,), "schedu
                                        "episodes": (int,), "noise_scale": (int, float), "workers": (int,)}
 
 
-def parse_spec(doc: Any, source: str = "spec") -> SweepSpec:
-    """A :class:`SweepSpec` from a parsed TOML/JSON document; ValueError saying what is wrong."""
+def parse_spec(doc: Any, source: str = "spec", trust_code: bool = False) -> SweepSpec:
+    """A :class:`SweepSpec` from a parsed TOML/JSON document; ValueError saying what is wrong.
+    An agent named by a module outside tfp-bench is imported only with ``trust_code``."""
     if not isinstance(doc, dict):
         raise ValueError(f"{source}: a sweep spec is a table of keys, got {type(doc).__name__}")
     known = {f.name for f in fields(SweepSpec)}
@@ -117,14 +118,18 @@ def parse_spec(doc: Any, source: str = "spec") -> SweepSpec:
         elif not isinstance(value, want) or isinstance(value, bool):
             raise ValueError(f"{source}: {key} must be {' or '.join(t.__name__ for t in want)}, got {value!r}")
         kwargs[key] = value
+    outside = [a for a in kwargs["agents"] if names_outside_code(a)]
+    if outside and not trust_code:
+        raise ValueError(f"{source}: agents {outside} are modules from outside tfp-bench, which the sweep would "
+                         "import and run; pass --trust-code to allow it (only for code you trust)")
     try:
         return SweepSpec(**kwargs)
     except ValueError as exc:
         raise ValueError(f"{source}: {exc}") from exc
 
 
-def load_spec(path: str | Path) -> SweepSpec:
-    """The spec in a ``.toml`` or ``.json`` file."""
+def load_spec(path: str | Path, trust_code: bool = False) -> SweepSpec:
+    """The spec in a ``.toml`` or ``.json`` file (``trust_code``: see :func:`parse_spec`)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"sweep spec {path} does not exist")
@@ -133,7 +138,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         doc = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"sweep spec {path}: cannot be parsed ({exc})") from exc
-    return parse_spec(doc, str(path))
+    return parse_spec(doc, str(path), trust_code)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,8 @@ Protocol (``PROTOCOL``), one agent per connection:
 2. server -> metadata ``{"protocol", "agent", "config", "checkpoint_sha256",
    "weights_sha256", "privileged"}``,
    or ``{"error": message}`` when it cannot build the agent;
-3. then, per episode, client -> ``{"reset": seed}``, server -> ``{"ok": true}``; per query,
+3. then, per episode, client -> ``{"reset": {"rng": streams}}`` (the episode's agent
+   streams, ``EpisodeRng.to_wire()``: never its seed), server -> ``{"ok": true}``; per query,
    client -> ``{"obs": {...}, "dt": seconds, "instruction": text}``, server ->
    ``{"actions": (H, Da) float32, "memory": (d_h,) or absent}``; a request that fails gets
    ``{"error": message}`` and the connection stays open.
@@ -30,6 +31,7 @@ import numpy as np
 
 from tfp_bench.agents.base import AgentContext
 from tfp_bench.agents.registry import make_agent
+from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.core.wire import PROTOCOL, packb, unpackb
 from tfp_bench.harness.results import file_sha256
 
@@ -61,7 +63,11 @@ def answer(agent, request: Any) -> dict[str, Any]:
     if not isinstance(request, dict):
         raise ValueError(f"a request must be a map, got {type(request).__name__}")
     if "reset" in request:
-        agent.reset(int(request["reset"]))
+        reset = request["reset"]
+        if not isinstance(reset, dict) or "rng" not in reset:
+            raise ValueError(f"a reset must be {{'reset': {{'rng': streams}}}} (the episode's streams, protocol "
+                             f"{PROTOCOL}; a seed is never sent), got {{'reset': {reset!r:.60}}}")
+        agent.reset(EpisodeRng.from_wire(reset["rng"]))
         return {"ok": True}
     if "obs" in request:
         obs = dict(request["obs"])
