@@ -54,11 +54,21 @@ if [[ ",$EXTRAS," == *",maniskill,"* ]]; then
   "${INSTALL[@]}" --no-deps mikasa-robo-suite==1.0.0
 fi
 
-# byte-compile what pip (--no-compile) and uv left as source, on every core at once: without
+# byte-compile what tfp-bench imports (pip --no-compile and uv leave sources only): without
 # it every new Python process (evaluation workers are spawned) compiles torch again wherever
-# PYTHONDONTWRITEBYTECODE is set
-echo "[setup] byte-compiling the environment"
-.venv/bin/python -m compileall -q -j 0 .venv/lib/python3.*/site-packages >/dev/null 2>&1 || true
+# PYTHONDONTWRITEBYTECODE is set. Importing writes the caches of exactly the modules used
+# (a few thousand files, not the whole environment's)
+echo "[setup] byte-compiling what tfp-bench imports"
+env -u PYTHONDONTWRITEBYTECODE .venv/bin/python - <<'PY' || true
+import importlib
+for name in ("tfp_bench.cli", "tfp_bench.training.train", "tfp_bench.harness.evaluation", "tfp_bench.serving.server",
+             "torchrl.envs", "tensordict", "matplotlib.pyplot", "scipy.stats", "hypothesis", "pytest", "xdist",
+             "mani_skill.envs", "mikasa_robo_suite", "robosuite", "libero.libero.envs", "ray"):
+    try:
+        importlib.import_module(name)
+    except Exception:  # an extra not installed (or not importable here): nothing to compile
+        pass
+PY
 
 vulkan_ok() { .venv/bin/python -c "import sapien; sapien.render.RenderSystem()" >/dev/null 2>&1; }
 if .venv/bin/python -c "import sapien" >/dev/null 2>&1 && ! vulkan_ok; then

@@ -21,7 +21,11 @@ import pytest
 import tfp_bench  # noqa: F401
 from tfp_bench.envs import SIMULATORS, TASKS, expert_rng, make_expert
 
-EXPERT_SEEDS = list(range(100))  # the issue's "100 fixed seeds"
+#: the scripted experts' episodes of the tests, each rolled out once per run and shared by
+#: every test that reads them (``expert_runs``): held-out seeds (neither training nor test
+#: seeds), 100 in each A1 task's default control mode, the first 25 of them in the other
+EXPERT_SEEDS = list(range(5000, 5100))
+OTHER_MODE_SEEDS = EXPERT_SEEDS[:25]
 
 
 @cache
@@ -221,13 +225,24 @@ def rollout_cache(tmp_path_factory) -> RolloutCache:
     return RolloutCache(base / "expert-rollouts")
 
 
+def default_control_mode(env_id: str) -> str:
+    """The control mode an A1 task runs in when none is given."""
+    return TASKS[env_id].env_class().default_control_mode
+
+
 @pytest.fixture(scope="session")
 def expert_runs(rollout_cache):
-    """``get(env_id, control_mode=None, seeds=EXPERT_SEEDS)``: the expert's episodes on
-    those seeds, each rolled out once per test run."""
+    """``get(env_id, control_mode=None, seeds=None)``: the expert's episodes on ``seeds``
+    (default: ``EXPERT_SEEDS`` in the task's default control mode, ``OTHER_MODE_SEEDS`` in
+    the other), each rolled out once per test run. ``control_mode`` None is the task's
+    default, so a test that names it and one that does not share the episodes."""
 
-    def get(env_id: str, control_mode: str | None = None, seeds=EXPERT_SEEDS):
-        return rollout_cache.episodes(env_id, control_mode, seeds)
+    def get(env_id: str, control_mode: str | None = None, seeds=None):
+        default = default_control_mode(env_id)
+        mode = control_mode or default
+        if seeds is None:
+            seeds = EXPERT_SEEDS if mode == default else OTHER_MODE_SEEDS
+        return rollout_cache.episodes(env_id, mode, seeds)
 
     return get
 

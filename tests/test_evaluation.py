@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -18,6 +19,8 @@ from tfp_bench.harness.executor import ExecutorConfig
 from tfp_bench.harness.session import Session
 from tfp_bench.core.seeds import test_seeds as eval_seeds, train_seeds
 from tfp_bench.board.schema import validate_results
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _strip(doc):
@@ -93,10 +96,19 @@ def test_plugin_agent_by_module_class_and_bad_chunks_name_the_agent():
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["TFP/ObjectSwap-v0", "TFP/CountingPickPlace-v0"])
 def test_oracle_through_the_executor_keeps_the_expert_success(env_id, tmp_path):
-    doc = evaluate(EvalConfig(env_id=env_id, agent="oracle", episodes=100, workers=2), tmp_path)
-    assert doc["summary"]["successes"] >= 98
-    assert doc["agent"]["privileged"]
-    cvs = [e["dt_cv"] for e in doc["episodes"]]
+    """The committed oracle entry (100 test seeds) keeps the expert's success with irregular
+    intervals, and its first episodes re-run here exactly, every field (so the entry is
+    this code's: the rest of it is checked by ``tfp-bench verify``)."""
+    from tfp_bench.board.replay import episode_diff
+
+    entry = json.loads((REPO / "leaderboards/state" / env_id.replace("/", "_") / "oracle__adaptive__44136fa3.json")
+                       .read_text())
+    doc = evaluate(EvalConfig(env_id=env_id, agent="oracle", episodes=12, workers=2), tmp_path)
+    assert doc["agent"]["privileged"] and doc["agent"]["config_hash"] == entry["agent"]["config_hash"]
+    for ran, recorded in zip(doc["episodes"], entry["episodes"]):
+        assert episode_diff(recorded, ran) == {}, ran["seed"]
+    assert entry["summary"]["successes"] >= 98
+    cvs = [e["dt_cv"] for e in entry["episodes"]]
     # the adaptive rule cuts chunks at grasps and releases, so intervals are irregular in
     # nearly every episode (a transition that falls on a chunk's last step cuts nothing)
     assert sum(cv > 0 for cv in cvs) >= 90 and sum(cvs) / len(cvs) > 0.05, cvs

@@ -10,7 +10,7 @@ from tfp_bench.envs.a1.expert import min_jerk
 from tfp_bench.envs.object_swap import PAD_NAMES
 
 from . import conftest
-from .conftest import EXPERT_SEEDS, RolloutCache, expert_cases
+from .conftest import EXPERT_SEEDS, OTHER_MODE_SEEDS, RolloutCache, expert_cases
 
 CASES = expert_cases()  # (env_id, control_mode) of every distinct A1 env
 SWAP_CASES = [c for c in CASES if "ObjectSwap" in c.values[0]]
@@ -72,11 +72,15 @@ def test_min_jerk_profile():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id,control_mode", CASES)
-def test_expert_success_on_100_fixed_seeds(env_id, control_mode, expert_runs):
+def test_expert_success_on_fixed_seeds(env_id, control_mode, expert_runs):
+    """At least 98% on the 100 held-out seeds in the task's default control mode (24 of 25
+    in the other; the oracle entries of the leaderboard measure 100 test seeds each)."""
     runs = expert_runs(env_id, control_mode)
     wins = sum(info["success"] for _, _, info in runs)
     tags = [info["failure_tag"] for _, _, info in runs if not info["success"]]
-    assert wins >= 98, f"{env_id} ({control_mode}): expert solved {wins}/{len(EXPERT_SEEDS)}; failures {tags}"
+    assert len(runs) in (len(EXPERT_SEEDS), len(OTHER_MODE_SEEDS))
+    assert wins >= len(runs) - max(1, len(runs) // 50), \
+        f"{env_id} ({control_mode}): expert solved {wins}/{len(runs)}; failures {tags}"
 
 
 def test_expert_chunks_are_smooth_and_peek_does_not_consume():

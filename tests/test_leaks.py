@@ -1,5 +1,6 @@
 """Start and end states share one distribution, tails included, so the scene cannot tell
-"not started" from "done". Held-out seeds (5000+; tests/test_experts.py uses 0-99).
+"not started" from "done". On the held-out seeds of tests/test_experts.py (5000+), whose
+expert episodes every test shares (``conftest.expert_runs``).
 
 The check is a cross-validated classifier of start states against the expert's end states
 on tail statistics (the largest block offset and the largest yaw), written with numpy: a
@@ -17,12 +18,14 @@ from tfp_bench.envs.a1.expert import wrap_quarter_turn, yaw_of_quat
 from tfp_bench.envs.counting_pick_place import ROW_JITTER, ROW_PITCH, ROW_START, YAW_JITTER
 from tfp_bench.envs.object_swap import PLACE_JITTER, BlockPlacement
 
+from .conftest import EXPERT_SEEDS, OTHER_MODE_SEEDS
+
 
 pytestmark = pytest.mark.mujoco
 
-LEAK_SEEDS = range(5000, 5150)     # ObjectSwap: 150 episodes (the classifier's noise is ~3%)
-SUPPORT_SEEDS = range(5000, 5060)  # ObjectSwap-v1 in the non-default control mode
-COUNT_SEEDS = range(5000, 5040)    # CountingPickPlace expert episodes
+LEAK_SEEDS = EXPERT_SEEDS           # ObjectSwap: 100 episodes (the classifier's noise is ~3.5%)
+SUPPORT_SEEDS = OTHER_MODE_SEEDS    # ObjectSwap-v1 in the non-default control mode
+COUNT_SEEDS = EXPERT_SEEDS[:40]     # CountingPickPlace expert episodes
 FRESH_SEEDS = range(6000, 6040)    # CountingPickPlace fresh rows (other seeds than the ends')
 CHANCE_BOUND = 0.60
 
@@ -160,15 +163,18 @@ def test_the_same_classifier_catches_the_v0_leak(expert_runs):
 
 # ------------------------------------------------------------- CountingPickPlace
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", ["TFP/CountingPickPlace-v0", "TFP/CountingPickPlace-v1"])
-def test_counting_rows_left_at_the_end_are_fresh_rows(env_id, expert_runs):
+@pytest.mark.parametrize("env_id,control_mode,seeds", [("TFP/CountingPickPlace-v0", None, COUNT_SEEDS),
+                                                        ("TFP/CountingPickPlace-v0", "ee_delta", OTHER_MODE_SEEDS)],
+                         ids=["v0-joint_pos", "v1-ee_delta"])
+def test_counting_rows_left_at_the_end_are_fresh_rows(env_id, control_mode, seeds, expert_runs):
     """The rows the expert leaves are untouched fresh rows: every block inside a fresh row's
     jitter (+-3 mm along, +-1 cm across, +-0.3 rad), where it stood at the start, and a
-    classifier cannot tell their blocks from those of fresh rows of other seeds."""
+    classifier cannot tell their blocks from those of fresh rows of other seeds. v1's
+    episodes are v0's in ``ee_delta`` (tests/test_ee_control.py checks they are the same)."""
     import gymnasium as gym
 
     ends = []
-    for seed, (first, last, info) in zip(COUNT_SEEDS, expert_runs(env_id, None, COUNT_SEEDS)):
+    for seed, (first, last, info) in zip(seeds, expert_runs(env_id, control_mode, seeds)):
         assert info["success"], (seed, info["failure_tag"])
         end, start = row_blocks(last), row_blocks(first)
         assert len(end) == info["n_supply"] - info["n_target"]

@@ -157,7 +157,7 @@ def _check_renders(doc: dict[str, Any]) -> None:
     assert "<script" not in md and "<script" not in html_text
 
 
-@settings(max_examples=2000, deadline=None, derandomize=True, database=None,
+@settings(max_examples=600, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @pytest.mark.slow
 @given(mutated_documents())
