@@ -43,7 +43,7 @@ class FailOnSeed(RandomAgent):
         self.seed, self.queries = _seed_of(rng), 0
         if os.environ.get(SEED_LOG_ENV):
             with open(os.environ[SEED_LOG_ENV], "a") as f:  # appends of one short line do not interleave
-                f.write(f"{seed}\n")
+                f.write(f"{self.seed}\n")
 
     def act(self, obs, dt, instruction):
         self.queries += 1

@@ -137,7 +137,7 @@ def test_expert_timing_varies_and_finishes_with_idle_time(env_id, control_mode, 
     done = np.array([info["first_success_step"] for _, _, info in expert_runs(env_id, control_mode)
                      if info["success"]])
     assert done.std() > 5, f"expert finish steps barely vary: std {done.std():.1f}"
-    assert done.max() < 450 - 40, "expert finishes too close to the episode end"
+    assert done.max() <= 450 - 40, f"expert finishes too close to the episode end (step {done.max()})"
 
 
 def _pad_relative(obs) -> np.ndarray:
@@ -173,6 +173,7 @@ def test_object_swap_end_state_matches_start_distribution(env_id, control_mode, 
         assert d < crit, f"block {name} on its pad: KS {d:.3f} >= {crit:.3f} (start vs swapped end)"
     arm_start = np.stack([f["proprio"] for f, _, _ in runs])
     arm_end = np.stack([l["proprio"] for _, l, _ in runs])
+    crit = 1.95 * np.sqrt(2 / len(arm_start))  # one pose per episode (two blocks above)
     for j in range(arm_start.shape[1]):
         d = _ks_statistic(arm_start[:, j], arm_end[:, j])
         assert d < crit, f"proprio[{j}]: KS {d:.3f} >= {crit:.3f} (start vs end pose)"
