@@ -304,6 +304,10 @@ class CountingPickPlaceV1Env(CountingPickPlaceEnv):
     (always for N = 3); the rows' geometry adds nothing to that.
 
     Options, observation and ``info`` are v0's (see ``CountingPickPlaceEnv``).
+
+    **Leaks through the robot**, as ``TFP/ObjectSwap-v1``: in ``ee_delta`` mode
+    ``tcp_command - tcp_pose`` is 0 at every start and about -0.5 mm after any motion
+    (held-out accuracy 1.00 over 60 episodes, ``analysis/tells.py``).
     """
 
     default_control_mode = "ee_delta"

@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from .a1.base import A1TaskEnv
+from .a1.base import N_ARM, A1TaskEnv
 from .a1.expert import wrap_quarter_turn, yaw_of_quat
+from .a1.scene import HOME_QPOS
 
 BLOCK_HALF = 0.0175
 PAD_NAMES: tuple[str, ...] = ("pad_a", "pad_b", "pad_buffer")
@@ -337,6 +338,12 @@ class ObjectSwapV1Env(ObjectSwapEnv):
     pad A goes to the buffer first), so demonstrations hold no arbitrary choice for a
     policy to average over.
 
+    **Leaks through the robot** (kept for its leaderboard entries; ``TFP/ObjectSwap-v2``
+    closes it): in ``ee_delta`` mode ``tcp_command - tcp_pose`` is joint friction's static
+    tracking error, 0 at every start and about -0.4 mm after any motion (a reader of that
+    difference tells starts from ends in 100% of held-out episodes, ``analysis/tells.py``),
+    and "at home" accepts joints up to 0.1 rad from home, which no start reaches.
+
     ``info``: as v0, plus ``in_support`` (per block: it rests on pad A or B inside the
     start support); ``failure_tag`` Exec also covers a block resting on pad A or B outside
     the start support. With ``info="numeric"``: ``in_support`` is (2,) bool in ``BLOCKS``
@@ -375,3 +382,66 @@ class ObjectSwapV1Env(ObjectSwapEnv):
         info = super()._numeric_task_info(info)
         info["in_support"] = np.array([info["in_support"][b] for b in BLOCKS], dtype=bool)
         return info
+
+
+class ObjectSwapV2Env(ObjectSwapV1Env):
+    """**Task Description:** ``TFP/ObjectSwap-v1``'s task and scene ("swap the red block and
+    the blue block": one block to the buffer, the other onto the freed pad, the first onto
+    the other freed pad, then home, and keep still until the episode ends, 450 steps =
+    22.5 s), with nothing left in the robot's state that tells "not started" from "done".
+
+    **Randomizations:** v1's, and the start's gripper command (below).
+
+    **Success Conditions:** v1's, with "at home" and "gripper open" the start support
+    (below).
+
+    **Memory Requirement:** v1's (whether the swap is done, from the first query to the
+    last), with no tell left in the robot's state. What changes from v1 (v1 stays
+    registered for its leaderboard entries, and leaks):
+
+    - ``tcp_command`` is not observed. In v1 the commanded TCP target minus the measured
+      pose is joint friction's static tracking error: 0 at every start (a reset places the
+      arm at equilibrium) and about -0.4 mm after any motion, so one difference of two
+      features told starts from ends in 100% of held-out episodes (``analysis/tells.py``).
+      ``tcp_pose`` stays (ManiSkill's agents observe it); the delta actions move the
+      unobserved target as before.
+    - The start's gripper command is drawn uniform in [0, 0.2] (0 fully open, as v1's
+      success bound "80% open" already allowed), and the expert ends at a command drawn the
+      same way, so a gripper left slightly closed is a pose starts take too.
+    - "At home" is the start support itself, judged on the commands in force (which the
+      policy sets exactly; the measured pose sags from them by friction and gravity): in
+      ``ee_delta`` mode the TCP target within the reset's home box (+-5 mm per axis, yaw
+      +-0.02 rad) and the measured TCP within 3 mm of it; in ``joint_pos`` mode every
+      joint command within the reset's +-0.02 rad of home and the joints within 0.02 rad of
+      their commands; the gripper command within [0, 0.2] and the fingers within 1 mm of
+      it; the arm at rest. v1 accepted any joint within 0.1 rad of home, a ring starts never
+      reach (a policy could park the arm 2.5 cm out as a note that it had finished).
+
+    Held-out start against end states (100 expert episodes) are at chance for every reader
+    of ``analysis/tells.py`` (best 0.52). ``info``: v1's.
+    """
+
+    observe_command = False
+    start_grip_max = 0.2
+    #: the measured TCP (m) and joints (rad) may sag this far from the commands at home
+    home_tcp_slack = 0.003
+    home_joint_slack = 0.02
+    finger_slack = 0.001
+
+    def arm_at_home(self) -> bool:
+        """The commands in force inside the start support, the arm on them and at rest."""
+        speed = np.abs(self.data.qvel[self._arm_vadr]).max()
+        fingers_cmd = self.data.ctrl[N_ARM:].mean()
+        grip_ok = (0.0 - 1e-9 <= self.grip_command <= self.start_grip_max + 1e-9
+                   and abs(self.finger_opening - fingers_cmd) < self.finger_slack)
+        if self.ee_controller is None:
+            cmd = self.data.ctrl[:N_ARM]
+            arm_ok = (np.abs(cmd - HOME_QPOS).max() <= self.config.home_noise + 1e-9
+                      and np.abs(self.arm_qpos - cmd).max() < self.home_joint_slack)
+        else:
+            cfg = self.ee_controller.config
+            pos, yaw = self.ee_controller.target
+            arm_ok = (np.abs(pos - np.asarray(cfg.home_tcp)).max() <= cfg.home_pos_noise + 1e-9
+                      and abs(yaw) <= cfg.home_yaw_noise + 1e-9
+                      and np.linalg.norm(self.tcp_pose()[:3] - pos) < self.home_tcp_slack)
+        return bool(arm_ok and grip_ok and speed < 0.05)

@@ -45,3 +45,13 @@ class ObjectSwapV1Expert(ObjectSwapExpert):
 
     def first_block(self, env: ObjectSwapEnv) -> str:
         return next(b for b in BLOCKS if env.start_pads[b] == "pad_a")
+
+
+class ObjectSwapV2Expert(ObjectSwapV1Expert):
+    """The v1 expert, ending like a v2 start: before the move home it sets the gripper to a
+    command drawn as a reset draws it (uniform in [0, ``start_grip_max``])."""
+
+    def go_home(self) -> list[np.ndarray]:
+        grip = self.gripper(float(self.rng.uniform(0.0, self._env.start_grip_max)))
+        return grip + super().go_home()
+

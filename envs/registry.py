@@ -163,6 +163,8 @@ TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
              f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
     TaskSpec("TFP/ObjectSwap-v1", f"{_ENVS}.object_swap:ObjectSwapV1Env", 450, "delta",
              f"{_ENVS}.object_swap_expert:ObjectSwapV1Expert", "mujoco"),
+    TaskSpec("TFP/ObjectSwap-v2", f"{_ENVS}.object_swap:ObjectSwapV2Env", 450, "delta",
+             f"{_ENVS}.object_swap_expert:ObjectSwapV2Expert", "mujoco"),
     TaskSpec("TFP/CountingPickPlace-v1", f"{_ENVS}.counting_pick_place:CountingPickPlaceV1Env", 450, "delta",
              f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
     TaskSpec("TFP/OccludedIntercept-v0", f"{_ENVS}.occluded_intercept:OccludedInterceptEnv", 120, "delta",

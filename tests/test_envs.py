@@ -53,8 +53,9 @@ def test_observation_keys_and_shapes(env_id, obs_mode):
     env = gym.make(env_id, obs_mode=obs_mode, image_size=(48, 64))
     obs, info = env.reset(seed=3)
     expected = {"state": STATE_KEYS, "rgb": RGB_KEYS, "state+rgb": STATE_KEYS | RGB_KEYS}[obs_mode]
-    if env.unwrapped.observe_tcp:  # the v1 tasks: the TCP pose, and in ee_delta mode its target
-        expected = expected | {"tcp_pose"} | ({"tcp_command"} if env.unwrapped.control_mode == "ee_delta" else set())
+    if env.unwrapped.observe_tcp:  # v1 and v2: the TCP pose; v1 in ee_delta mode also its target
+        commanded = env.unwrapped.control_mode == "ee_delta" and env.unwrapped.observe_command
+        expected = expected | {"tcp_pose"} | ({"tcp_command"} if commanded else set())
     assert set(obs) == expected
     assert obs in env.observation_space
     if "front_rgb" in obs:

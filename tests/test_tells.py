@@ -50,3 +50,49 @@ def test_the_readers_catch_the_v1_tracking_residual(expert_runs):
     start, end, names = _start_end(expert_runs("TFP/ObjectSwap-v1"))
     report = find_tells(start, end, names)
     assert report.accuracy["pair"] > 0.9 and "tcp_command" in report.found["pair"], report.describe()
+
+
+@pytest.mark.slow
+def test_object_swap_v2_start_and_end_cannot_be_told_apart(expert_runs):
+    start, end, names = _start_end(expert_runs("TFP/ObjectSwap-v2"))
+    assert "tcp_command[0]" not in names and len(end) >= 98
+    report = find_tells(start, end, names)
+    assert report.best[1] <= CHANCE_BOUND, report.describe()
+
+
+def _settled(env, action, steps: int = 40):
+    """Step ``action`` once, then hold still (zero deltas, the same gripper) for ``steps``."""
+    env.step(action)
+    hold = np.zeros(5)
+    hold[4] = action[4]
+    for _ in range(steps):
+        obs, *_ = env.step(hold)
+    return obs
+
+
+@pytest.mark.parametrize("env_id,writes_memory", [("TFP/ObjectSwap-v1", True), ("TFP/ObjectSwap-v2", False)])
+def test_a_note_in_the_robots_pose_is_not_a_memory_on_v2(env_id, writes_memory):
+    """Two ways a memoryless policy could leave itself a note that it has finished, read off
+    one observation: the gripper left 15% closed, or the arm parked 2.5 cm further out.
+    On v1 both count as "home, gripper open" and no start looks like them; on v2 the arm
+    note fails the success condition and the gripper note is a pose a quarter of starts
+    take (it reads "done" at the start of those episodes)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    travel = 0.03
+    openings = np.array([env.reset(seed=s)[0]["proprio"][6] for s in range(7000, 7120)])
+    false_alarms = float(np.mean(openings <= travel * (1 - 0.15) + 1e-4))
+    env.reset(seed=7000)
+    noted = _settled(env, np.array([0.0, 0.0, 0.0, 0.0, 2 * 0.15 - 1]))   # gripper 15% closed
+    assert abs(noted["proprio"][6] - travel * 0.85) < 1e-3
+    grip_home = env.unwrapped.arm_at_home()
+    env.reset(seed=7001)
+    _settled(env, np.array([1.25, 0.0, 0.0, 0.0, -1.0]))                   # 2.5 cm further out
+    parked_home = env.unwrapped.arm_at_home()
+    env.close()
+    if writes_memory:
+        assert false_alarms == 0.0 and grip_home and parked_home
+    else:
+        assert false_alarms >= 0.15, false_alarms
+        assert grip_home and not parked_home

@@ -239,6 +239,13 @@ class A1TaskEnv(TaskEnv):
     default_control_mode: str = "joint_pos"
     #: observe ``tcp_pose`` (the v1 tasks; v0's observation stays as its entries saw it).
     observe_tcp: bool = False
+    #: with ``observe_tcp``, also observe ``tcp_command`` in ``ee_delta`` mode (v1; the v2
+    #: tasks do not: command minus measured pose is the tracking error joint friction
+    #: leaves after any motion, which tells a start from an end, ``analysis/tells.py``)
+    observe_command: bool = True
+    #: the start's gripper command is drawn uniform in [0, start_grip_max] (0 fully open)
+    #: where the task's "gripper open" success condition accepts that range (v2); 0: open
+    start_grip_max: float = 0.0
     n_joints = N_ARM
 
     def __init__(self, obs_mode: str = "state", render_mode: str | None = None,
@@ -439,6 +446,11 @@ class A1TaskEnv(TaskEnv):
         pos = self.data.site_xpos[self._tcp_site]
         return np.append(pos, tcp_yaw(self.data.site_xmat[self._tcp_site].reshape(3, 3)))
 
+    @property
+    def grip_command(self) -> float:
+        """The gripper command in force, in [0, 1] (0 fully open)."""
+        return float(1.0 - self.data.ctrl[N_ARM:].mean() / FINGER_TRAVEL)
+
     def arm_at_home(self) -> bool:
         """Arm within ``home_tolerance`` of home on every joint, gripper open, at rest."""
         err = np.abs(self.arm_qpos - self.home_qpos).max()
@@ -453,7 +465,7 @@ class A1TaskEnv(TaskEnv):
         }
         if self.observe_tcp:
             d["tcp_pose"] = spaces.Box(-np.inf, np.inf, shape=(TCP_POSE_DIM,), dtype=np.float32)
-            if self.ee_controller is not None:
+            if self.ee_controller is not None and self.observe_command:
                 d["tcp_command"] = spaces.Box(-np.inf, np.inf, shape=(TCP_POSE_DIM,), dtype=np.float32)
         if self.obs_mode in ("state", "state+rgb"):
             d["objects"] = spaces.Box(-np.inf, np.inf, shape=(self.n_objects, 8), dtype=np.float32)
@@ -482,10 +494,11 @@ class A1TaskEnv(TaskEnv):
             q0 = ctrl0 = HOME_QPOS + noise
         else:  # the same six draws, unscaled: the home TCP pose (ee_control.py) and its IK
             q0, ctrl0 = self.ee_controller.reset(rng.uniform(-1.0, 1.0, size=N_ARM), HOME_QPOS)
+        grip0 = rng.uniform(0.0, self.start_grip_max) if self.start_grip_max > 0 else 0.0
         self.data.qpos[self._arm_qadr] = q0
-        self.data.qpos[self._finger_qadr] = FINGER_TRAVEL
+        self.data.qpos[self._finger_qadr] = FINGER_TRAVEL * (1.0 - grip0)
         self.data.ctrl[:N_ARM] = ctrl0
-        self.data.ctrl[N_ARM:] = FINGER_TRAVEL
+        self.data.ctrl[N_ARM:] = FINGER_TRAVEL * (1.0 - grip0)
         self._task_text = self._init_episode(rng, options)
         self._apply_perturbation(pert)   # the hooks above, after the task placed its objects
         mujoco.mj_forward(self.model, self.data)
@@ -563,7 +576,7 @@ class A1TaskEnv(TaskEnv):
         }
         if self.observe_tcp:
             obs["tcp_pose"] = self.tcp_pose().astype(np.float32)
-            if self.ee_controller is not None:
+            if self.ee_controller is not None and self.observe_command:
                 pos, yaw = self.ee_controller.target
                 obs["tcp_command"] = np.append(pos, yaw).astype(np.float32)
         if self.obs_mode in ("state", "state+rgb"):

@@ -96,7 +96,7 @@ class A1Expert:
         self._env = env
         self._queue.clear()
         self._q = env.arm_qpos.copy()
-        self._grip = 0.0
+        self._grip = env.grip_command  # 0 (open) but where the task draws the start's command
         self._ee = env.ee_controller  # None in joint_pos mode
         self._hold = False  # joint_pos + gravity_feedforward: command the holding joints
         self._kp = servo_stiffness(env.model)

@@ -61,9 +61,10 @@ def code_version() -> dict[str, Any]:
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                                 check=True, timeout=10).stdout.strip()
-        # result data under leaderboards/ is not code: rendering tables must not mark a run dirty
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
-                                 ":(exclude)leaderboards"], cwd=root,
+        # the whole repository (envs/ and agents/ are code outside this folder); result data
+        # under leaderboards/ is not code: rendering tables must not mark a run dirty
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)",
+                                 ":(top,exclude)leaderboards"], cwd=root,
                                 capture_output=True, text=True, check=True, timeout=10).stdout
         dirty = bool(status.strip())
     except (OSError, subprocess.SubprocessError):
