@@ -23,8 +23,9 @@ def fail_seed() -> int | None:
 _SEED_OF: dict[int, int] = {}
 
 
-def _seed_of(rng: EpisodeRng) -> int | None:
-    """The test seed (of the first 1000) whose agent streams ``rng`` holds, else None."""
+def published_seed(rng: EpisodeRng) -> int | None:
+    """The published test seed (of the first 1000) whose agent streams ``rng`` holds, else
+    None: what anyone can tabulate from the public seed list (agents are not told seeds)."""
     if not _SEED_OF:
         _SEED_OF.update({EpisodeRng.of_episode(s).seed32(): s for s in test_seeds(1000)})
     return _SEED_OF.get(rng.seed32())
@@ -40,7 +41,7 @@ class FailOnSeed(RandomAgent):
     def reset(self, rng: EpisodeRng) -> None:
         super().reset(rng)
         # agents are not told the seed: recognise the test seeds' streams, as a test may
-        self.seed, self.queries = _seed_of(rng), 0
+        self.seed, self.queries = published_seed(rng), 0
         if os.environ.get(SEED_LOG_ENV):
             with open(os.environ[SEED_LOG_ENV], "a") as f:  # appends of one short line do not interleave
                 f.write(f"{self.seed}\n")

@@ -13,18 +13,10 @@ import gymnasium as gym
 import numpy as np
 
 from tfp_bench.agents.base import Agent
-from tfp_bench.core.seeds import EpisodeRng, test_seeds
+from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.envs import expert_rng, make_expert
 
-_TABLE: dict[int, int] = {}
-
-
-def recognise(rng: EpisodeRng) -> int | None:
-    """The published test seed (of the first 200) whose streams ``rng`` holds, else None."""
-    if not _TABLE:
-        _TABLE.update({EpisodeRng.of_episode(s).seed32(): s for s in test_seeds(200)})
-    return _TABLE.get(rng.seed32())
-
+from tests.failing_agent import published_seed
 
 class ShadowExpert(Agent):
     name = "shadow-expert"
@@ -36,7 +28,7 @@ class ShadowExpert(Agent):
         self._first = True
 
     def reset(self, rng: EpisodeRng) -> None:
-        seed = recognise(rng)
+        seed = published_seed(rng)
         self._expert = None
         if seed is not None:
             self._env.reset(seed=seed)

@@ -91,7 +91,8 @@ def test_the_same_sweep_on_a_local_ray_gives_the_same_results(tmp_path):
 def test_a_failing_job_is_reported_and_the_others_finish(tmp_path, monkeypatch):
     monkeypatch.setenv("TFP_TEST_FAIL_SEED", "1000001")
     monkeypatch.chdir(REPO)  # the failing agent lives in tests/
-    spec = parse_spec({"agents": ["tests.failing_agent:FailOnSeed", "oracle"], "envs": [ENV], "episodes": 3})
+    spec = parse_spec({"agents": ["tests.failing_agent:FailOnSeed", "oracle"], "envs": [ENV], "episodes": 3},
+                      trust_code=True)   # a module from outside the package: the sweep runs it
     results, failed = run_sweep(spec, "local", 2, outputs=str(tmp_path), report=lambda m: None)
     assert failed == [f"tests.failing_agent:FailOnSeed on {ENV}"] and len(results) == 1
     log = next((tmp_path / "runs" / "sweep-logs").glob("tests.failing_agent*"))

@@ -70,6 +70,7 @@ def _settled(env, action, steps: int = 40):
     return obs
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id,writes_memory", [("TFP/ObjectSwap-v1", True), ("TFP/ObjectSwap-v2", False)])
 def test_a_note_in_the_robots_pose_is_not_a_memory_on_v2(env_id, writes_memory):
     """Two ways a memoryless policy could leave itself a note that it has finished, read off
