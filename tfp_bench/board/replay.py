@@ -139,6 +139,10 @@ def draw_seeds(seeds: list[int], k: int, draw_seed: int) -> list[int]:
     return [int(seeds[i]) for i in sorted(idx)]
 
 
+#: stands for a field one record lacks (None is a value a field can hold)
+_MISSING = object()
+
+
 def _normal(record: dict[str, Any]) -> dict[str, Any]:
     """A re-run record as a results file holds it (JSON's types)."""
     return json.loads(json.dumps(record))
@@ -153,8 +157,6 @@ def episode_diff(recorded: dict[str, Any], rerun: dict[str, Any]) -> dict[str, t
     return {k: (recorded.get(k), rerun.get(k)) for k in sorted(set(recorded) | set(EPISODE_FIELDS))
             if recorded.get(k, _MISSING) != rerun.get(k, _MISSING)}
 
-
-_MISSING = object()
 
 
 def _session(doc: dict[str, Any], checkpoints: Iterable[str | Path], trust_code: bool
