@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from .a1.base import A1TaskEnv
+from .a1.start_support import StartSupportHome
 from .inputs import is_int
 
 BLOCK_HALF = 0.0175
@@ -77,6 +79,8 @@ class CountingPickPlaceEnv(A1TaskEnv):
     """
 
     n_objects = MAX_BLOCKS
+    #: block bodies in the scene (the unused ones parked out of view)
+    n_blocks = MAX_BLOCKS
     n_fixtures = 1
     valid_options = ("n_target", "n_supply", "blocks_in_bin")
     event_names = (*(f"{kind}:block_{i}" for kind in ("grasp", "release") for i in range(MAX_BLOCKS)),
@@ -117,7 +121,7 @@ class CountingPickPlaceEnv(A1TaskEnv):
         blocks = [f'<body name="block_{i}" pos="{-0.15 + 0.05 * i} 0.4 {BLOCK_HALF}">'
                   f'<freejoint name="block_{i}_joint"/>'
                   f'<geom name="block_{i}_geom" type="box" size="{BLOCK_HALF} {BLOCK_HALF} {BLOCK_HALF}" '
-                  f'material="block" mass="0.05" class="prop"/></body>' for i in range(MAX_BLOCKS)]
+                  f'material="block" mass="0.05" class="prop"/></body>' for i in range(self.n_blocks)]
         return body + "\n" + "\n".join(blocks)
 
     # ----------------------------------------------------------------- episode
@@ -153,7 +157,7 @@ class CountingPickPlaceEnv(A1TaskEnv):
         self.bin_pos = np.array([bin_xy[0], bin_xy[1], 0.0])
         self.data.mocap_pos[self.model.body_mocapid[self._bid("bin")]] = self.bin_pos
 
-        self.blocks = [f"block_{i}" for i in range(MAX_BLOCKS)]
+        self.blocks = [f"block_{i}" for i in range(self.n_blocks)]
         self.active = self.blocks[: n_supply + n_in_bin]
         self.start_xy: dict[str, np.ndarray] = {}
         for i, block in enumerate(self.blocks):
@@ -251,7 +255,7 @@ class CountingPickPlaceEnv(A1TaskEnv):
         }
 
     def _numeric_task_info(self, info: dict[str, Any]) -> dict[str, Any]:
-        poses = np.zeros((MAX_BLOCKS, 7))
+        poses = np.zeros((self.n_blocks, 7))
         for i, block in enumerate(self.blocks):
             if block in info["object_poses"]:
                 poses[i] = info["object_poses"][block]
@@ -259,8 +263,8 @@ class CountingPickPlaceEnv(A1TaskEnv):
         return info
 
     def _object_rows(self) -> np.ndarray:
-        rows = np.zeros((MAX_BLOCKS, 8))
-        visible = [self.body_pose(b) for b in self.supply_blocks()]
+        rows = np.zeros((self.n_objects, 8))
+        visible = [self.body_pose(b) for b in self.supply_blocks()][: self.n_objects]
         visible.sort(key=lambda p: (round(float(p[0]), 4), round(float(p[1]), 4)))
         for i, pose in enumerate(visible):
             rows[i, :7] = pose
@@ -312,3 +316,156 @@ class CountingPickPlaceV1Env(CountingPickPlaceEnv):
 
     default_control_mode = "ee_delta"
     observe_tcp = True
+
+
+# CountingPickPlace-v2: a feeder keeps the row at its start length.
+V2_SUPPLY = (2, 3, 4)          # the row's length M, uniform, independent of N
+V2_MAX_ROW = 5                 # the longest row an option may ask for
+V2_BODIES = 10                 # M + N + spares for a policy that drops too many
+FEED_CLEAR_BLOCK = 0.04        # m (xy): no other block this close to the slot
+FEED_CLEAR_TCP = 0.12          # m (xy): nor the gripper
+
+
+class CountingPickPlaceV2Env(StartSupportHome, CountingPickPlaceV1Env):
+    """**Task Description:** "put N blocks into the bin": ``TFP/CountingPickPlace-v1``'s
+    task and scene (drop exactly N blocks through the opening of the opaque, lidded bin,
+    return home with the gripper open and keep still until the episode ends, 450 steps =
+    22.5 s), with a feeder that keeps the supply row at its start length, and nothing left
+    in the robot's state that tells "not started" from "done".
+
+    **Randomizations:** N uniform in {1, 2, 3}; the row's length M uniform in {2, 3, 4},
+    independent of N; each slot's jitter (+-3 mm along and +-1 cm across the row) and yaw
+    (+-0.3 rad), for the start's blocks and for every block the feeder brings; bin position
+    (+-1 cm); the arm's start pose (v1's) and the start's gripper command (uniform in
+    [0, 0.2], 0 fully open).
+
+    **Success Conditions** (at the final step): exactly N blocks inside the bin, no block
+    held, none knocked off the table, and the arm at home in the start support
+    (``StartSupportHome``: the commands in force inside the reset's home box and gripper
+    range, the arm on them and at rest).
+
+    **Memory Requirement:** blocks in the bin are hidden, and once a block is in the bin
+    the feeder puts a fresh block in the slot it was taken from (slot position plus a
+    fresh draw of the start's jitter and yaw) as soon as the slot is clear (no block within
+    4 cm, the gripper more than 12 cm away); the robot is far off at the bin by then. So the
+    scene after k drops is a fresh row of M blocks for every k: nothing but the count of
+    drops tells the agent how many remain, from the first drop to the end. v1 left the
+    row shorter by one per drop, so the visible count told a start from a finished state
+    in about 83% of episodes, and its ``tcp_command`` (observed in v1, not here) carried
+    joint friction's tracking residual (``analysis/tells.py``; v1 stays registered for its
+    entries).
+
+    Reset options: ``n_target`` (one of 1, 2, 3), ``n_supply`` (M, in [1, 5]) and
+    ``blocks_in_bin`` (in [0, 3]); integers, as v0's. Observation: v1's without
+    ``tcp_command``. ``info``: v0's (``object_poses`` has a row per body, 10, in the
+    numeric form), plus ``fed`` (blocks the feeder has brought) and the event
+    ``feed:<block>``.
+    """
+
+    n_blocks = V2_BODIES
+    valid_options = ("n_target", "n_supply", "blocks_in_bin")
+    event_names = (*(f"{kind}:block_{i}" for kind in ("grasp", "release") for i in range(V2_BODIES)),
+                   *(f"place:block_{i}:bin" for i in range(V2_BODIES)),
+                   *(f"feed:block_{i}" for i in range(V2_BODIES)),
+                   *(f"subgoal:{k}" for k in range(1, V2_BODIES + 1)))
+
+    def _check_options(self, options: dict[str, Any]) -> None:
+        bounds = {"n_target": TARGET_COUNTS, "n_supply": tuple(range(1, V2_MAX_ROW + 1)),
+                  "blocks_in_bin": (0, 1, 2, 3)}
+        for name, valid in bounds.items():
+            if name in options and (not is_int(options[name]) or options[name] not in valid):
+                raise ValueError(f"option {name} must be an integer in {list(valid)}, got {options[name]!r}")
+
+    def _init_episode(self, rng: np.random.Generator, options: dict[str, Any]) -> str:
+        # Every draw first, in a fixed order, so options never shift the stream.
+        n_target = int(rng.choice(TARGET_COUNTS))
+        n_supply = int(rng.choice(V2_SUPPLY))
+        jitter = rng.uniform(-1.0, 1.0, size=(V2_BODIES, 2)) * np.array(ROW_JITTER)
+        yaws = rng.uniform(-YAW_JITTER, YAW_JITTER, size=V2_BODIES)
+        bin_xy = np.array(BIN_NOMINAL) + rng.uniform(-BIN_JITTER, BIN_JITTER, size=2)
+
+        self.n_target = int(options.get("n_target", n_target))
+        self.n_supply = int(options.get("n_supply", n_supply))
+        n_in_bin = int(options.get("blocks_in_bin", 0))
+        self.bin_pos = np.array([bin_xy[0], bin_xy[1], 0.0])
+        self.data.mocap_pos[self.model.body_mocapid[self._bid("bin")]] = self.bin_pos
+        self.row_anchor = np.array(ROW_START, dtype=float)
+        self._draws = (jitter, yaws)
+
+        self.blocks = [f"block_{i}" for i in range(V2_BODIES)]
+        self.start_xy: dict[str, np.ndarray] = {}
+        self.slot_of: dict[str, int] = {}
+        for i, block in enumerate(self.blocks):
+            self.set_free_body_pose(block, PARK_POS + np.array([0.0, 0.05 * i, 0.0]), 0.0)
+            self.model.geom_group[self._gid(f"{block}_geom")] = 5  # never drawn
+        self.active: list[str] = []
+        self._spare = list(self.blocks)
+        self._draw_index = 0
+        for slot in range(self.n_supply):
+            self._place_in_slot(slot)
+        for k in range(n_in_bin):  # pre-placed at the far, covered end of the bin
+            block = self._spare.pop(0)
+            p = self.bin_pos + np.array([BIN_HALF[0] - BLOCK_HALF - 0.004, (k - 1) * 0.038, 0.04])
+            self.set_free_body_pose(block, p, 0.0)
+            self.model.geom_group[self._gid(f"{block}_geom")] = 2
+            self.active.append(block)
+        self._block_gids = {b: self._gid(f"{b}_geom") for b in self.blocks}
+        self._held = {b: False for b in self.blocks}
+        self._was_in_bin = {b: False for b in self.blocks}
+        self._events: list[str] = []
+        self._empty_slots: list[int] = []
+        self.fed = 0
+        self.stage = 0
+        return f"put {NUMBER_WORDS[self.n_target]} into the bin"
+
+    def slot_xy(self, slot: int) -> np.ndarray:
+        """The nominal (x, y) of row slot ``slot`` (2,), before its jitter."""
+        return self.row_anchor + np.array([slot * ROW_PITCH, 0.0])
+
+    def _place_in_slot(self, slot: int) -> str:
+        """Bring the next spare block to ``slot``, with the next of the reset's draws."""
+        jitter, yaws = self._draws
+        block = self._spare.pop(0)
+        xy = self.slot_xy(slot) + jitter[self._draw_index]
+        self.set_free_body_pose(block, np.array([xy[0], xy[1], BLOCK_HALF]), float(yaws[self._draw_index]))
+        self._draw_index += 1
+        self.model.geom_group[self._gid(f"{block}_geom")] = 2
+        self.active.append(block)
+        self.start_xy[block] = xy
+        self.slot_of[block] = slot
+        return block
+
+    def _shift_layout(self, shift: np.ndarray) -> None:
+        super()._shift_layout(shift)
+        self.row_anchor = self.row_anchor + shift
+
+    def _slot_clear(self, slot: int) -> bool:
+        xy = self.slot_xy(slot)
+        if np.linalg.norm(self.tcp_pose()[:2] - xy) < FEED_CLEAR_TCP:
+            return False
+        return all(np.linalg.norm(self.data.xpos[self._bid(b)][:2] - xy) >= FEED_CLEAR_BLOCK
+                   for b in self.active if not self._was_in_bin[b])
+
+    def _after_step(self) -> None:
+        before = {b for b in self.active if self._was_in_bin[b]}
+        super()._after_step()
+        for b in self.active:
+            if self._was_in_bin[b] and b not in before and b in self.slot_of:
+                self._empty_slots.append(self.slot_of.pop(b))
+        fed = []
+        for slot in list(self._empty_slots):
+            if self._spare and self._slot_clear(slot):
+                self._empty_slots.remove(slot)
+                fed.append(self._place_in_slot(slot))
+        if fed:
+            mujoco.mj_forward(self.model, self.data)
+            self._good_qpos[:] = self.data.qpos
+            self._good_qvel[:] = self.data.qvel
+            self._held.update({b: False for b in fed})
+            self._events += [f"feed:{b}" for b in fed]
+            self.fed += len(fed)
+
+    def _task_info(self) -> dict[str, Any]:
+        info = super()._task_info()
+        info["fed"] = int(self.fed)
+        return info

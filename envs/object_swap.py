@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from .a1.base import N_ARM, A1TaskEnv
+from .a1.base import A1TaskEnv
 from .a1.expert import wrap_quarter_turn, yaw_of_quat
-from .a1.scene import HOME_QPOS
+from .a1.start_support import StartSupportHome
 
 BLOCK_HALF = 0.0175
 PAD_NAMES: tuple[str, ...] = ("pad_a", "pad_b", "pad_buffer")
@@ -384,7 +384,7 @@ class ObjectSwapV1Env(ObjectSwapEnv):
         return info
 
 
-class ObjectSwapV2Env(ObjectSwapV1Env):
+class ObjectSwapV2Env(StartSupportHome, ObjectSwapV1Env):
     """**Task Description:** ``TFP/ObjectSwap-v1``'s task and scene ("swap the red block and
     the blue block": one block to the buffer, the other onto the freed pad, the first onto
     the other freed pad, then home, and keep still until the episode ends, 450 steps =
@@ -421,27 +421,3 @@ class ObjectSwapV2Env(ObjectSwapV1Env):
     of ``analysis/tells.py`` (best 0.52). ``info``: v1's.
     """
 
-    observe_command = False
-    start_grip_max = 0.2
-    #: the measured TCP (m) and joints (rad) may sag this far from the commands at home
-    home_tcp_slack = 0.003
-    home_joint_slack = 0.02
-    finger_slack = 0.001
-
-    def arm_at_home(self) -> bool:
-        """The commands in force inside the start support, the arm on them and at rest."""
-        speed = np.abs(self.data.qvel[self._arm_vadr]).max()
-        fingers_cmd = self.data.ctrl[N_ARM:].mean()
-        grip_ok = (0.0 - 1e-9 <= self.grip_command <= self.start_grip_max + 1e-9
-                   and abs(self.finger_opening - fingers_cmd) < self.finger_slack)
-        if self.ee_controller is None:
-            cmd = self.data.ctrl[:N_ARM]
-            arm_ok = (np.abs(cmd - HOME_QPOS).max() <= self.config.home_noise + 1e-9
-                      and np.abs(self.arm_qpos - cmd).max() < self.home_joint_slack)
-        else:
-            cfg = self.ee_controller.config
-            pos, yaw = self.ee_controller.target
-            arm_ok = (np.abs(pos - np.asarray(cfg.home_tcp)).max() <= cfg.home_pos_noise + 1e-9
-                      and abs(yaw) <= cfg.home_yaw_noise + 1e-9
-                      and np.linalg.norm(self.tcp_pose()[:3] - pos) < self.home_tcp_slack)
-        return bool(arm_ok and grip_ok and speed < 0.05)

@@ -48,10 +48,5 @@ class ObjectSwapV1Expert(ObjectSwapExpert):
 
 
 class ObjectSwapV2Expert(ObjectSwapV1Expert):
-    """The v1 expert, ending like a v2 start: before the move home it sets the gripper to a
-    command drawn as a reset draws it (uniform in [0, ``start_grip_max``])."""
-
-    def go_home(self) -> list[np.ndarray]:
-        grip = self.gripper(float(self.rng.uniform(0.0, self._env.start_grip_max)))
-        return grip + super().go_home()
-
+    """The v1 expert, ending like a v2 start (``A1Expert.go_home`` sets the gripper to a
+    command drawn as a reset draws it, uniform in [0, ``start_grip_max``])."""

@@ -167,6 +167,8 @@ TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
              f"{_ENVS}.object_swap_expert:ObjectSwapV2Expert", "mujoco"),
     TaskSpec("TFP/CountingPickPlace-v1", f"{_ENVS}.counting_pick_place:CountingPickPlaceV1Env", 450, "delta",
              f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
+    TaskSpec("TFP/CountingPickPlace-v2", f"{_ENVS}.counting_pick_place:CountingPickPlaceV2Env", 450, "delta",
+             f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
     TaskSpec("TFP/OccludedIntercept-v0", f"{_ENVS}.occluded_intercept:OccludedInterceptEnv", 120, "delta",
              f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco", demo_schedule="mixed"),
     TaskSpec("TFP/ShellGameTouch-v0", f"{_ENVS}.shell_game.env:ShellGameTouchEnv", 90, "delta",

@@ -20,6 +20,7 @@ import pytest
 
 import tfp_bench  # noqa: F401
 from tfp_bench.envs import SIMULATORS, TASKS, expert_rng, make_expert
+from tfp_bench.analysis.tells import state_vector
 
 #: the scripted experts' episodes of the tests, each rolled out once per run and shared by
 #: every test that reads them (``expert_runs``): held-out seeds (neither training nor test
@@ -107,20 +108,25 @@ def expert_cases() -> list:
 
 
 def rollout_expert(env_id: str, seed: int, obs_mode: str = "state", control_mode: str | None = None):
-    """(first obs, last obs, last info) of one expert episode; ``info["first_success_step"]``
-    is added: the first step from which success held to the end (None if it never did).
+    """(first obs, last obs, last info) of one expert episode; added to the info:
+    ``first_success_step`` (the first step from which success held to the end, None if it
+    never did) and ``grasp_states`` (``tells.state_vector`` of the observation at each step
+    a grasp event fired, the mid-episode states of ``tests/test_tells.py``).
     ``control_mode`` None: the task's default."""
     env = gym.make(env_id, obs_mode=obs_mode, **({} if control_mode is None else {"control_mode": control_mode}))
     first, _ = env.reset(seed=seed)
     expert = make_expert(env_id, expert_rng(seed))
     expert.reset(env)
-    since = None
+    since, grasps = None, []
     while True:
         obs, _, term, trunc, info = env.step(expert.act(env))
         since = (since if since is not None else info["elapsed_steps"]) if info["success"] else None
+        if any(str(e).startswith("grasp:") for e in info.get("events", ())):
+            grasps.append(state_vector(obs)[0])
         if term or trunc:
             env.close()
             info["first_success_step"] = since
+            info["grasp_states"] = grasps
             return first, obs, info
 
 

@@ -238,7 +238,7 @@ def test_seed_rule_accepts_numpy_ints_and_the_range_end(env_id):
 
 OPTION_KEY = {"TFP/ObjectSwap-v0": ("red_on", "pad_a"), "TFP/CountingPickPlace-v0": ("n_target", 2),
               "TFP/ObjectSwap-v1": ("red_on", "pad_a"), "TFP/ObjectSwap-v2": ("red_on", "pad_a"),
-              "TFP/CountingPickPlace-v1": ("n_target", 2),
+              "TFP/CountingPickPlace-v1": ("n_target", 2), "TFP/CountingPickPlace-v2": ("n_target", 2),
               "TFP/ShellGameTouch-v0": ("ball_mug", 1), "TFP/OccludedIntercept-v0": ("speed", 0.07),
               **{f"TFP/LIBERO-{s}-v0": ("init_state", 3) for s in ("Spatial", "Object", "Goal", "Long")}}
 

@@ -182,14 +182,35 @@ def test_a_reset_after_a_perturbed_one_is_the_clean_episode():
 
 
 def test_the_robot_dimension_moves_the_start_joints_by_the_recorded_radius():
-    clean, _ = _clean(COUNT)
-    env = _make(COUNT, perturbation="robot:4")
+    """In joint mode the start joints are offset by the recorded radius. In ``ee_delta``
+    mode the start takes the offset joints' TCP position and yaw but keeps the home draw's
+    tilt (the controller keeps the start's tilt all episode, and home must stay reachable):
+    the joints still move, the gripper's axis does not."""
+    from tfp_bench.envs.a1.ee_control import tcp_yaw
+    from tfp_bench.envs.a1.ik import down_rotation
+
+    clean, _ = _clean("TFP/CountingPickPlace-v0")
+    env = _make("TFP/CountingPickPlace-v0", perturbation="robot:4")
     obs, info = env.reset(seed=SEED)
     p = info["perturbation"]
     assert 0.3 < p["magnitude"] <= 0.4 and 0 < p["applied_rad"] <= p["magnitude"] + 1e-9
     moved = np.linalg.norm(obs["proprio"][:6] - clean["proprio"][:6])
     assert moved == pytest.approx(p["applied_rad"], abs=0.03)   # the settle steps move the joints a little
     env.close()
+
+    def tilt(env):
+        u = env.unwrapped
+        rot = u.data.site_xmat[u._tcp_site].reshape(3, 3)
+        return down_rotation(tcp_yaw(rot)).T @ rot
+
+    base = _make(COUNT)
+    clean, _ = base.reset(seed=SEED)
+    env = _make(COUNT, perturbation="robot:4")
+    obs, info = env.reset(seed=SEED)
+    assert np.linalg.norm(obs["proprio"][:6] - clean["proprio"][:6]) > 0.1
+    assert np.linalg.norm(obs["tcp_pose"][:3] - clean["tcp_pose"][:3]) > 0.02
+    np.testing.assert_allclose(tilt(env), tilt(base), atol=2e-3)
+    env.close(), base.close()
 
 
 @pytest.mark.parametrize("env_id", [SWAP, COUNT])

@@ -22,9 +22,10 @@ CHANCE_BOUND = 0.60
 
 
 def _start_end(episodes) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    starts = [state_vector(first) for first, _, _ in episodes]
-    ends = [state_vector(last) for _, last, info in episodes if info["success"]]
-    return np.stack([v for v, _ in starts]), np.stack([v for v, _ in ends]), starts[0][1]
+    """The start and end states of the successful episodes, row i of each from episode i
+    (``find_tells(..., paired=True)``), and the feature names."""
+    done = [(state_vector(first), state_vector(last)) for first, last, info in episodes if info["success"]]
+    return np.stack([s for (s, _), _ in done]), np.stack([e for _, (e, _) in done]), done[0][0][1]
 
 
 def test_the_readers_are_at_chance_on_one_distribution_and_find_a_residual():
@@ -42,13 +43,37 @@ def test_the_readers_are_at_chance_on_one_distribution_and_find_a_residual():
     assert find_tells(start, shifted, names).accuracy["single"] > 0.7
 
 
+def test_paired_rows_are_split_together_so_an_episodes_own_features_do_not_bias_the_score():
+    """Start and end of one episode share its layout (12 features drawn per episode, a
+    little noise per row) and nothing else: split apart, the whole-vector readers learn
+    episodes, not starts, and score below chance; split together they score at chance."""
+    rng = np.random.default_rng(4)
+    names = [f"f{i}" for i in range(12)]
+    episode = rng.normal(size=(100, 12))
+    start, end = episode + rng.normal(0, 0.05, (100, 12)), episode + rng.normal(0, 0.05, (100, 12))
+    apart = find_tells(start, end, names)
+    together = find_tells(start, end, names, paired=True)
+    assert apart.accuracy["knn"] < 0.45 and apart.best[1] < 0.45, apart.describe()
+    assert abs(together.accuracy["knn"] - 0.5) < 0.1 and together.best[1] <= CHANCE_BOUND, together.describe()
+    with pytest.raises(ValueError, match="as many rows"):
+        find_tells(start, end[:50], names, paired=True)
+
+
+def _first_last_grasp(episodes) -> tuple[np.ndarray, np.ndarray]:
+    """The states at the first and the last grasp of each successful episode with two or
+    more: the same phase of the task, before any drop and after one or more."""
+    pairs = [(info["grasp_states"][0], info["grasp_states"][-1]) for _, _, info in episodes
+             if info["success"] and len(info["grasp_states"]) >= 2]
+    return np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+
+
 @pytest.mark.slow
 def test_the_readers_catch_the_v1_tracking_residual(expert_runs):
     """ObjectSwap-v1 stays registered for its entries and is documented as leaking: "not
     started" and "done" differ by joint friction's tracking residual (CountingPickPlace-v1
     leaks the same way; its expert episodes would cost this suite 6 CPU-minutes more)."""
     start, end, names = _start_end(expert_runs("TFP/ObjectSwap-v1"))
-    report = find_tells(start, end, names)
+    report = find_tells(start, end, names, paired=True)
     assert report.accuracy["pair"] > 0.9 and "tcp_command" in report.found["pair"], report.describe()
 
 
@@ -56,8 +81,36 @@ def test_the_readers_catch_the_v1_tracking_residual(expert_runs):
 def test_object_swap_v2_start_and_end_cannot_be_told_apart(expert_runs):
     start, end, names = _start_end(expert_runs("TFP/ObjectSwap-v2"))
     assert "tcp_command[0]" not in names and len(end) >= 98
-    report = find_tells(start, end, names)
+    report = find_tells(start, end, names, paired=True)
     assert report.best[1] <= CHANCE_BOUND, report.describe()
+
+
+@pytest.mark.slow
+def test_counting_v2_start_and_end_cannot_be_told_apart(expert_runs):
+    runs = expert_runs("TFP/CountingPickPlace-v2")
+    start, end, names = _start_end(runs)
+    assert "tcp_command[0]" not in names and len(end) >= 98
+    report = find_tells(start, end, names, paired=True)
+    assert report.best[1] <= CHANCE_BOUND, report.describe()
+    rows = [(first["objects"][:, 7].sum(), last["objects"][:, 7].sum()) for first, last, _ in runs]
+    assert all(a == b for a, b in rows), rows   # the feeder keeps the row at its start length
+
+
+@pytest.mark.slow
+def test_mid_episode_counting_reads_nothing_on_v2_and_the_row_count_on_v0(expert_runs):
+    """Before the first drop and after one or more, at the same phase (the grasp): on v0
+    the row is one block shorter per drop, which the readers find; v2's feeder leaves them
+    at chance."""
+    _, _, names = _start_end(expert_runs("TFP/CountingPickPlace-v2"))
+    first, last = _first_last_grasp(expert_runs("TFP/CountingPickPlace-v2"))
+    assert len(first) >= 40
+    report = find_tells(first, last, names, paired=True)
+    assert report.best[1] <= CHANCE_BOUND, report.describe()
+    v0 = expert_runs("TFP/CountingPickPlace-v0")
+    _, _, v0_names = _start_end(v0)
+    first, last = _first_last_grasp(v0)
+    leak = find_tells(first, last, v0_names, paired=True)
+    assert leak.best[1] > 0.65, leak.describe()
 
 
 def _settled(env, action, steps: int = 40):
@@ -71,7 +124,9 @@ def _settled(env, action, steps: int = 40):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id,writes_memory", [("TFP/ObjectSwap-v1", True), ("TFP/ObjectSwap-v2", False)])
+@pytest.mark.parametrize("env_id,writes_memory", [("TFP/ObjectSwap-v1", True), ("TFP/ObjectSwap-v2", False),
+                                                  ("TFP/CountingPickPlace-v1", True),
+                                                  ("TFP/CountingPickPlace-v2", False)])
 def test_a_note_in_the_robots_pose_is_not_a_memory_on_v2(env_id, writes_memory):
     """Two ways a memoryless policy could leave itself a note that it has finished, read off
     one observation: the gripper left 15% closed, or the arm parked 2.5 cm further out.

@@ -252,15 +252,18 @@ class EEController:
         return self.q.copy(), self._command()
 
     def start_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Start the episode at joints ``q`` (6,) instead (a perturbed start pose): the
-        target becomes their TCP pose, its tilt kept for the episode. Returns the joints
-        and their command (6,) each."""
+        """Start the episode near joints ``q`` (6,) instead (a perturbed start pose): the
+        target becomes their TCP position and yaw with the reset's tilt (``reset`` first),
+        and the arm starts at that target's IK solution solved from ``q``. The tilt stays
+        the home draw's because the controller keeps it all episode: a start with ``q``'s
+        own tilt (up to 0.3 rad at the robot dimension's level 5) could never return to a
+        home pose. Returns the joints and their command (6,) each."""
         self.q = np.clip(np.asarray(q, dtype=np.float64), self.lo, self.hi)
         pos, rot = self.fk(self.q)
         self.pos = self.clip_position(pos)
         self.yaw = float(np.clip(tcp_yaw(rot), -self.config.yaw_limit, self.config.yaw_limit))
-        self._tilt_rot = down_rotation(self.yaw).T @ rot
         self._rot = down_rotation(self.yaw) @ self._tilt_rot
+        self.q = self._solve(self.config.reset_iters)
         return self.q.copy(), self._command()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float]:

@@ -225,13 +225,17 @@ class A1Expert:
     def go_home(self) -> list[np.ndarray]:
         """Return to a home pose drawn like the env's reset pose (same distribution): home
         joints + noise, or in ``ee_delta`` mode a home TCP position and yaw (the env keeps
-        the episode's tilt)."""
+        the episode's tilt). Where the task draws the start's gripper command (the v2
+        tasks' ``start_grip_max``), the gripper is first set to a command drawn the same way."""
+        grip = []
+        if self._env.start_grip_max > 0:
+            grip = self.gripper(float(self.rng.uniform(0.0, self._env.start_grip_max)))
         if self._ee is not None:
             pos, yaw, _ = self._ee.home_pose(self.rng.uniform(-1.0, 1.0, size=N_ARM))
-            return self.move(pos, yaw)
+            return grip + self.move(pos, yaw)
         noise = self._env.config.home_noise
         target = HOME_QPOS + self.rng.uniform(-noise, noise, size=N_ARM)
-        return self.move_joints(target)
+        return grip + self.move_joints(target)
 
     def pick(self, pos: np.ndarray, yaw: float) -> Iterator[list[np.ndarray]]:
         """Approach, descend, grasp and lift a block centred at ``pos``."""

@@ -102,27 +102,31 @@ def _pair_features(x: np.ndarray, i: int, j: int) -> np.ndarray:
     return np.c_[x[:, i], x[:, j], d, d * d]
 
 
-def _cv(fit_predict, n: int, folds: int, seed: int) -> float:
-    idx = np.random.default_rng(seed).permutation(n)
+def _cv(fit_predict, groups: np.ndarray, folds: int, seed: int) -> float:
+    """Accuracy of ``fit_predict(train_rows, test_rows)`` (its count of correct test rows)
+    over ``folds`` folds of whole groups (``groups`` (n,): rows of one episode share one)."""
+    ids = np.random.default_rng(seed).permutation(np.unique(groups))
     correct = 0
-    for fold in np.array_split(idx, folds):
-        train = np.setdiff1d(idx, fold)
-        correct += int(fit_predict(train, fold))
-    return correct / n
+    for fold_ids in np.array_split(ids, folds):
+        test = np.flatnonzero(np.isin(groups, fold_ids))
+        train = np.flatnonzero(~np.isin(groups, fold_ids))
+        correct += int(fit_predict(train, test))
+    return correct / len(groups)
 
 
-def _single_accuracies(x: np.ndarray, y: np.ndarray, folds: int = 5) -> np.ndarray:
-    """(d,) cross-validated accuracy of the best threshold on each feature of x (n, d)."""
+def _single_accuracies(x: np.ndarray, y: np.ndarray, g: np.ndarray, folds: int = 5) -> np.ndarray:
+    """(d,) cross-validated accuracy (folds of groups ``g``) of the best threshold on each
+    feature of x (n, d)."""
     accs = []
     for k in range(x.shape[1]):
         def fp(tr, te, k=k):
             cut, up = _stump_fit(x[tr, k], y[tr])
             return np.sum(_stump_predict(x[te, k], cut, up) == y[te])
-        accs.append(_cv(fp, len(y), folds, 0) if np.ptp(x[:, k]) > 0 else 0.0)
+        accs.append(_cv(fp, g, folds, 0) if np.ptp(x[:, k]) > 0 else 0.0)
     return np.asarray(accs)
 
 
-def _pair_candidates(x: np.ndarray, y: np.ndarray, singles: np.ndarray) -> list[tuple[int, int]]:
+def _pair_candidates(x: np.ndarray, y: np.ndarray, g: np.ndarray, singles: np.ndarray) -> list[tuple[int, int]]:
     """The pairs worth a logistic fit: those of the best single features, and those whose
     difference alone (a threshold on x_i - x_j) separates best (a residual)."""
     live = [c for c in range(x.shape[1]) if np.ptp(x[:, c]) > 0]
@@ -135,13 +139,13 @@ def _pair_candidates(x: np.ndarray, y: np.ndarray, singles: np.ndarray) -> list[
             def fp(tr, te, d=d):
                 cut, up = _stump_fit(d[tr], y[tr])
                 return np.sum(_stump_predict(d[te], cut, up) == y[te])
-            scored.append((_cv(fp, len(y), 3, 0), (i, j)))
+            scored.append((_cv(fp, g, 3, 0), (i, j)))
     scored.sort(key=lambda t: -t[0])
     pairs |= {ij for _, ij in scored[:PAIR_DIFFERENCES]}
     return sorted(pairs)
 
 
-def _pair_reader(x: np.ndarray, y: np.ndarray, pairs: list[tuple[int, int]], folds: int = 5
+def _pair_reader(x: np.ndarray, y: np.ndarray, g: np.ndarray, pairs: list[tuple[int, int]], folds: int = 5
                  ) -> tuple[tuple[int, int], float]:
     best, best_acc = pairs[0], -1.0
     for i, j in pairs:
@@ -150,7 +154,7 @@ def _pair_reader(x: np.ndarray, y: np.ndarray, pairs: list[tuple[int, int]], fol
         def fp(tr, te, f=f):
             a, b = _standardise(f[tr], f[te])
             return np.sum((np.c_[b, np.ones(len(b))] @ _logistic(a, y[tr]) > 0) == y[te])
-        acc = _cv(fp, len(y), folds, 0)
+        acc = _cv(fp, g, folds, 0)
         if acc > best_acc:
             best, best_acc = (i, j), acc
     return best, best_acc
@@ -187,32 +191,43 @@ class TellReport:
                          for k, v in sorted(self.accuracy.items(), key=lambda kv: -kv[1]))
 
 
-def find_tells(a: np.ndarray, b: np.ndarray, names: Sequence[str], seed: int = 0) -> TellReport:
+def find_tells(a: np.ndarray, b: np.ndarray, names: Sequence[str], seed: int = 0,
+               paired: bool = False) -> TellReport:
     """How well each reader tells the rows of ``a`` (n_a, d) from those of ``b`` (n_b, d),
     features named by ``names`` (d,): chosen and fitted on one half of the rows (each set
-    split in two, seeded), scored on the other half, both ways."""
+    split in two, seeded), scored on the other half, both ways.
+
+    ``paired``: row i of ``a`` and row i of ``b`` come from one episode (its start and its
+    end, say; n_a == n_b), so both go to the same half and the same fold. Split apart, a
+    reader that learns an episode's own features (where its bin stands) from one row calls
+    its partner in the other half by the same label, which pushes held-out accuracy below
+    chance and could hide a tell."""
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] != len(names):
         raise ValueError(f"expected two (n, d) arrays and d names, got {a.shape}, {b.shape} and {len(names)} names")
     if min(len(a), len(b)) < 10:
         raise ValueError(f"need at least 10 rows on each side, got {len(a)} and {len(b)}")
+    if paired and len(a) != len(b):
+        raise ValueError(f"paired rows need as many rows on each side, got {len(a)} and {len(b)}")
     rng = np.random.default_rng(seed)
-    ia, ib = rng.permutation(len(a)), rng.permutation(len(b))
-    halves = [(np.r_[a[ia[: len(a) // 2]], b[ib[: len(b) // 2]]],
-               np.r_[np.zeros(len(a) // 2), np.ones(len(b) // 2)]),
-              (np.r_[a[ia[len(a) // 2:]], b[ib[len(b) // 2:]]],
-               np.r_[np.zeros(len(a) - len(a) // 2), np.ones(len(b) - len(b) // 2)])]
+    ia = rng.permutation(len(a))
+    ib = ia if paired else rng.permutation(len(b))
+    # group ids: one per episode when paired (a's row i and b's row i), else one per row
+    ga, gb = np.arange(len(a)), (np.arange(len(b)) if paired else len(a) + np.arange(len(b)))
+    halves = []
+    for sa, sb in ((ia[: len(a) // 2], ib[: len(b) // 2]), (ia[len(a) // 2:], ib[len(b) // 2:])):
+        halves.append((np.r_[a[sa], b[sb]], np.r_[np.zeros(len(sa)), np.ones(len(sb))], np.r_[ga[sa], gb[sb]]))
     scores: dict[str, list[float]] = {"single": [], "pair": [], "logistic": [], "knn": []}
     found: dict[str, list[str]] = {"single": [], "pair": []}
-    for (xs, ys), (xt, yt) in (halves, halves[::-1]):
-        singles = _single_accuracies(xs, ys)
+    for (xs, ys, gs), (xt, yt, _) in (halves, halves[::-1]):
+        singles = _single_accuracies(xs, ys, gs)
         k = int(np.argmax(singles))
         cut, up = _stump_fit(xs[:, k], ys)
         scores["single"].append(float(np.mean(_stump_predict(xt[:, k], cut, up) == yt)))
         found["single"].append(names[k])
-        pairs = _pair_candidates(xs, ys, singles)
+        pairs = _pair_candidates(xs, ys, gs, singles)
         if pairs:
-            (i, j), _ = _pair_reader(xs, ys, pairs)
+            (i, j), _ = _pair_reader(xs, ys, gs, pairs)
             ftr, fte = _standardise(_pair_features(xs, i, j), _pair_features(xt, i, j))
             pred = np.c_[fte, np.ones(len(fte))] @ _logistic(ftr, ys) > 0
             scores["pair"].append(float(np.mean(pred == yt)))
