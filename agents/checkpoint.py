@@ -19,6 +19,7 @@ from typing import Any
 
 import torch
 
+from tfp_bench.core.io import claim_output
 from tfp_bench.core.budgets import get_budget
 
 FORMAT = "tfp-bench/checkpoint"
@@ -96,6 +97,27 @@ def recipe(ck: dict[str, Any]) -> dict[str, Any]:
     hash. A learned agent's results config is this (plus ``noise_scale`` where it is not
     1), so two checkpoints of one recipe give results of one config hash."""
     return {"policy": ck["policy_config"], "train": ck["train_config"], "dataset_sha256": ck["dataset_sha256"]}
+
+
+def is_checkpoint(path: str | Path) -> bool:
+    """Whether file ``path`` is a checkpoint this tool wrote (loads without pickle, our
+    ``format``)."""
+    path = Path(path)
+    if not path.is_file() or path.is_symlink():
+        return False
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001  (whatever else the file is, it is not ours)
+        return False
+    return isinstance(ck, dict) and ck.get("format") == FORMAT
+
+
+def claim_checkpoint(path: str | Path, replace: bool = False) -> Path:
+    """``path`` as a checkpoint file to write (``core.io.claim_output``), or ValueError:
+    an existing checkpoint only with ``replace``, any other file never."""
+    if Path(path).is_dir():
+        raise ValueError(f"{path} is a folder; give the checkpoint's file path")
+    return claim_output(path, "checkpoint", is_checkpoint, replace)
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:

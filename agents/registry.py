@@ -5,6 +5,7 @@ of ``MEMORIES``, installed entry points (group ``tfp_bench.agents``) and
 from __future__ import annotations
 
 import importlib.metadata as md
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -99,4 +100,8 @@ def check_agent_class(name: str, cls: Any) -> type[Agent]:
         what = cls.__name__ if isinstance(cls, type) else type(cls).__name__
         raise ValueError(f"{name!r} names {what}, which is not a subclass of tfp_bench.agents.base.Agent "
                          "(see CONTRIBUTING.md, Writing and submitting an agent)")
+    if inspect.isabstract(cls):
+        missing = ", ".join(sorted(getattr(cls, "__abstractmethods__", ())))
+        raise ValueError(f"{name!r} names {cls.__name__}, an abstract class: it does not implement {missing} "
+                         "(name a concrete Agent subclass)")
     return cls

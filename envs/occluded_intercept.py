@@ -98,7 +98,12 @@ class OccludedInterceptEnv(A1TaskEnv):
     ``objects`` (1, 8) the puck's position, quaternion and a visibility flag, all zero
     while any part of it is under the cover; ``fixtures`` (2, 4) the cover's entry edge
     (its centre on the channel line at table height) and the mark's centre (on the roof),
-    each with yaw 0. In rgb modes the cover hides the puck in both cameras.
+    each with yaw 0. In rgb modes the cameras see a little more than the state row: the
+    front camera sees the puck's tail in the tunnel mouth for 0.35-0.6 s after the row
+    goes to zero, the wrist camera for at most 0.1 s, so the puck is hidden in the images
+    for about 1.1-2.2 s before it is due (1.5-2.7 s in the state row; 12 held-out seeds,
+    docs/tasks.md). A fast puck comes out of the far end after it has passed the mark,
+    too late to time a tap by.
 
     ``info`` (privileged): ``success``, ``stage`` (0 puck visible, 1 hidden and not yet
     tapped, 2 tapped), ``events`` (``vanish`` the step the puck stops being observed, ``pass``

@@ -62,3 +62,27 @@ def test_the_episode_loop_carries_memory_and_introspection(tmp_path):
     _assert_same_entries(ours, ref)
     assert ours.get("memory").shape == (ours.batch_size[0], 8)
     assert {"tau", "k", "g", "x", "state"} <= set(ours.get(INTROSPECT_KEY).keys())
+
+
+def test_the_code_version_is_dirty_for_code_and_not_for_rendered_results(tmp_path):
+    import subprocess
+
+    from tfp_bench.harness.results import code_version
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    for rel in ("README.md", "leaderboards/LEADERBOARD.md", "envs/task.py", "docs/x.md"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("v1\n")
+    git("init", "-q")
+    git("-c", "user.email=t@t", "-c", "user.name=t", "add", "-A")
+    git("-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "x")
+    assert code_version(tmp_path)["git_dirty"] is False
+    (tmp_path / "README.md").write_text("table re-rendered\n")
+    (tmp_path / "leaderboards/LEADERBOARD.md").write_text("table re-rendered\n")
+    (tmp_path / "untracked.py").write_text("new\n")
+    assert code_version(tmp_path)["git_dirty"] is False
+    (tmp_path / "envs/task.py").write_text("v2\n")
+    version = code_version(tmp_path)
+    assert version["git_dirty"] is True and len(version["git_commit"]) == 40

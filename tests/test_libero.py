@@ -43,6 +43,36 @@ def test_the_four_suites_register_with_their_budgets_and_instructions():
 
 
 @pytest.mark.slow
+_REPLAY_SCRIPT = """
+import hashlib, sys
+import gymnasium as gym, numpy as np
+import tfp_bench
+env = gym.make(sys.argv[1])
+for s in map(int, sys.argv[2].split(",")):
+    env.reset(seed=s)
+d = env.unwrapped.sim_env.sim.data
+print(hashlib.sha256(np.ascontiguousarray(np.r_[d.qpos, d.qvel]).tobytes()).hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_a_training_seed_replays_across_processes():
+    """A training seed's sampled layout is the seed's, in any process: alone, after another
+    task's scene was built and reset first, and under another hash seed (two processes)."""
+    import os
+    import subprocess
+    import sys
+
+    def run(seeds: str, hash_seed: str) -> str:
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        out = subprocess.run([sys.executable, "-c", _REPLAY_SCRIPT, SPATIAL, seeds], env=env, check=True,
+                             capture_output=True, text=True, timeout=600)
+        return out.stdout.strip().splitlines()[-1]
+
+    alone, after_another = run("17", "1"), run("3,17", "2")
+    assert alone == after_another, "training seed 17 gave two layouts"
+
+
 def test_seeds_pick_tasks_and_init_states_and_training_seeds_never_run_a_stored_state():
     env = gym.make(SPATIAL)   # the whole suite: the seed picks the task
     _, info = env.reset(seed=TEST_SEED_START + 23)

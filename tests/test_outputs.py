@@ -80,6 +80,13 @@ def test_out_at_or_under_a_file_fails_before_any_episode(out, tmp_path, monkeypa
     (["run", "--agent", "oracle", "--budget", "quick", "--episodes", "1"],
      "--budget/--train-seed given, but agent 'oracle' is not a built-in learned agent"),
     (["train", "--agent", "tfp", "--out", "f"], None),
+    (["eval", "--agent", "tfp_bench.agents.base:Agent", "--episodes", "1"],
+     "names Agent, an abstract class: it does not implement act, reset"),
+    (["eval", "--agent", "random", "--episodes", "1", "--out", "/proc/tfp-bench-x"],
+     "--out: cannot create the folder /proc/tfp-bench-x"),
+    (["eval", "--agent", "random", "--episodes", "1000000000000"], "less than or equal to 10000"),
+    (["eval", "--agent", "random", "--episodes", "1", "--perturb", "camera:\u00b3"],
+     "perturbation level must be an integer 1-5, got '\u00b3'"),
 ])
 def test_cli_arguments_an_agent_cannot_use_are_errors(argv, message, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -93,3 +100,66 @@ def test_cli_arguments_an_agent_cannot_use_are_errors(argv, message, tmp_path, m
         assert "--out: f is a folder" in _flat(r.output)
     assert not (tmp_path / "constructed").exists()  # the class was never called
     assert not (tmp_path / "runs").exists() and not (tmp_path / "data").exists()
+
+
+# ------------------------------------------------------------- outputs never destroy
+@pytest.mark.mujoco
+def test_collect_never_deletes_a_folder_it_did_not_make_and_replaces_its_own_only_when_asked(tmp_path,
+                                                                                              monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "todo.txt").write_text("mine")
+    (tmp_path / "notes.partial").mkdir()
+    (tmp_path / "notes.partial" / "draft.txt").write_text("also mine")
+    argv = ["collect", "--env", "TFP/OccludedIntercept-v0", "--episodes", "1", "--out"]
+    for extra in ([], ["--replace"]):
+        r = runner.invoke(app, [*argv, "notes", *extra])
+        assert r.exit_code == 2 and "is not a tfp-bench dataset" in _flat(r.output), r.output
+    assert (notes / "todo.txt").read_text() == "mine"
+    assert (tmp_path / "notes.partial" / "draft.txt").read_text() == "also mine"
+    r = runner.invoke(app, [*argv, "demos"])
+    assert r.exit_code == 0, r.output
+    sha = (tmp_path / "demos" / "meta.json").read_text()
+    r = runner.invoke(app, [*argv, "demos"])
+    assert r.exit_code == 2 and "--replace" in _flat(r.output)
+    assert (tmp_path / "demos" / "meta.json").read_text() == sha
+    r = runner.invoke(app, [*argv, "demos", "--replace"])
+    assert r.exit_code == 0, r.output
+    (tmp_path / "demos.partial").mkdir()
+    (tmp_path / "demos.partial" / "draft.txt").write_text("not the tool's")
+    r = runner.invoke(app, [*argv, "demos", "--replace"])
+    assert r.exit_code == 2 and "not a partial tfp-bench dataset" in _flat(r.output), r.output
+    assert (tmp_path / "demos.partial" / "draft.txt").exists() and (tmp_path / "demos" / "meta.json").exists()
+
+
+def test_a_checkpoint_path_holding_another_file_is_never_written_and_a_checkpoint_only_with_replace(tmp_path):
+    import torch
+
+    from tfp_bench.agents.checkpoint import FORMAT, claim_checkpoint, is_checkpoint
+
+    precious = tmp_path / "precious.pt"
+    precious.write_bytes(b"my thesis")
+    for replace in (False, True):
+        with pytest.raises(ValueError, match="is not a tfp-bench checkpoint"):
+            claim_checkpoint(precious, replace)
+    assert precious.read_bytes() == b"my thesis"
+    ours = tmp_path / "ours.pt"
+    torch.save({"format": FORMAT, "state_dict": {}}, ours)
+    assert is_checkpoint(ours) and not is_checkpoint(precious) and not is_checkpoint(tmp_path)
+    with pytest.raises(ValueError, match="--replace"):
+        claim_checkpoint(ours)
+    assert claim_checkpoint(ours, replace=True) == ours
+    assert claim_checkpoint(tmp_path / "new.pt") == tmp_path / "new.pt"
+    with pytest.raises(ValueError, match="is a folder"):
+        claim_checkpoint(tmp_path)
+
+
+def test_train_refuses_an_unrelated_file_before_collecting_or_training(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    precious = tmp_path / "precious.pt"
+    precious.write_bytes(b"my thesis")
+    r = runner.invoke(app, ["train", "--agent", "tfp", "--env", "TFP/ObjectSwap-v0", "--out", "precious.pt",
+                            "--replace"])
+    assert r.exit_code == 2 and "is not a tfp-bench checkpoint" in _flat(r.output), r.output
+    assert precious.read_bytes() == b"my thesis" and not (tmp_path / "data").exists()

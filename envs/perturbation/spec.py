@@ -95,7 +95,7 @@ def parse_perturbation(value: Any) -> Perturbation | None:
         raise ValueError(f"perturbation must be 'DIM:LEVEL' with DIM one of {', '.join(DIMENSION_SPECS)} and LEVEL "
                          f"1-5 (for example 'noise:3'), or None; got {value!r}")
     dim, level = value.split(":")
-    if not level.strip().isdigit():
+    if not (level.strip().isascii() and level.strip().isdigit()):
         raise ValueError(f"perturbation level must be an integer 1-5, got {level!r} in {value!r}")
     return Perturbation(dim.strip(), int(level))
 

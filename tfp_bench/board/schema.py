@@ -29,7 +29,7 @@ from typing import Any
 
 from tfp_bench.agents.base import Agent
 from tfp_bench.agents.registry import available_agents, resolve_agent
-from tfp_bench.core.seeds import test_seeds
+from tfp_bench.core.seeds import MAX_TEST_EPISODES, test_seeds
 from tfp_bench.core.stats import wilson_interval
 from tfp_bench.envs import ENV_IDS, TASKS, TRACKS
 from tfp_bench.envs.perturbation import DIMENSIONS, LEVELS, parse_perturbation
@@ -45,7 +45,7 @@ PERTURBED_MIN_EPISODES = 20
 #: the most bytes a results file may have
 MAX_FILE_BYTES = 5_000_000
 #: the most episodes (and seeds) a results file may have
-MAX_EPISODES = 10_000
+MAX_EPISODES = MAX_TEST_EPISODES
 #: the deepest nesting of objects and arrays
 MAX_DEPTH = 32
 #: the largest magnitude of an integer (2**53 - 1)

@@ -13,6 +13,7 @@ from rich.table import Table
 
 from tfp_bench.core.budgets import BUDGET_HELP, DEFAULT_BUDGET
 from tfp_bench.core.schedules import SCHEDULES
+from tfp_bench.core.seeds import MAX_TEST_EPISODES
 from tfp_bench.envs.perturbation import DIMENSIONS
 from tfp_bench.harness.eval_config import EvalConfig
 from tfp_bench.harness.executor import ExecutorConfig
@@ -68,7 +69,8 @@ EnvOpt = typer.Option(DEFAULT_ENV, "--env", help="environment id (see `tfp-bench
 TrackOpt = typer.Option("state", "--track", help="obs mode (see `tfp-bench list`): state | rgb | state+rgb")
 DeviceOpt = typer.Option("auto", "--device", help="training device: auto (CUDA when present) | cpu | cuda | cuda:N")
 SchedOpt = typer.Option(EXEC.schedule, "--schedule", help=f"executor schedule: {' | '.join(SCHEDULES)}")
-EpisodesOpt = typer.Option(EVAL_EPISODES, min=1, help=f"test episodes (the protocol needs {EVAL_EPISODES})")
+EpisodesOpt = typer.Option(EVAL_EPISODES, min=1, max=MAX_TEST_EPISODES,
+                           help=f"test episodes (the protocol needs {EVAL_EPISODES}; at most {MAX_TEST_EPISODES})")
 BudgetOpt = typer.Option(None, help=f"training budget of a learned agent (default {DEFAULT_BUDGET}): {BUDGET_HELP}")
 TrainSeedOpt = typer.Option(TRAIN.seed, "--train-seed", help="training seed of a learned agent's checkpoint")
 NoiseOpt = typer.Option(None, "--noise-scale", min=0.0, help="learned agents: scale of the flow sampler's initial "

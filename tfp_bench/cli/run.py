@@ -123,10 +123,10 @@ def serve_(agent: str = typer.Option("", "--agent", help="the agent to serve (se
         fail(f"cannot listen on {host}:{port}: {exc}")
 
 
-def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path) -> dict:
+def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path, replace: bool = False) -> dict:
     try:
         with make_progress(console) as prog:
-            meta = steps.collect_demos(env_id, episodes, track, schedule, dest, prog)
+            meta = steps.collect_demos(env_id, episodes, track, schedule, dest, prog, replace=replace)
     except ValueError as exc:
         fail(str(exc))
     _print_collected(meta, dest)
@@ -138,9 +138,9 @@ def _print_collected(meta: dict, dest: Path) -> None:
                   f"{meta['expert_success']}/{meta['episodes']} -> {dest} (sha256 {meta['sha256'][:12]})")
 
 
-def _convert(env_id: str, track: str, files: list[str], dest: Path) -> dict:
+def _convert(env_id: str, track: str, files: list[str], dest: Path, replace: bool = False) -> dict:
     try:
-        meta = convert_hdf5(files, env_id, dest, track)
+        meta = convert_hdf5(files, env_id, dest, track, replace=replace)
     except ValueError as exc:
         fail(str(exc))
     bad = [f"{d['file']}:{d['demo']}" for d in meta["source"]["demos"]
@@ -153,11 +153,12 @@ def _convert(env_id: str, track: str, files: list[str], dest: Path) -> dict:
 
 
 def _train(spec: RunSpec, out: Path | None = None, steps_: int = 0, mode: str = TRAIN.mode,
-           device: str = "auto") -> Path:
+           device: str = "auto", replace: bool = False) -> Path:
     try:
         with make_progress(console) as prog:
             path = steps.train_agent(spec, out, steps_, mode, device, prog,
-                                     on_collect=lambda meta: _print_collected(meta, spec.dataset_dir()))
+                                     on_collect=lambda meta: _print_collected(meta, spec.dataset_dir()),
+                                     replace=replace)
     except ValueError as exc:
         fail(str(exc))
     console.print(f"checkpoint: {path}")
@@ -182,7 +183,9 @@ def train_(agent: str = typer.Option("", "--agent", help="a learned agent (see `
            seed: int = typer.Option(TRAIN.seed, help="training seed"),
            device: str = DeviceOpt,
            out: str = typer.Option("", help="checkpoint path (default checkpoints/<env>__<track>__<agent>__<budget>"
-                                   "__seed<seed>.pt, where eval and run look for it)")) -> None:
+                                   "__seed<seed>.pt, where eval and run look for it)"),
+           replace: bool = typer.Option(False, "--replace", help="overwrite the checkpoint at the path (never a "
+                                        "file that is not a tfp-bench checkpoint)")) -> None:
     """Train a memory agent by imitation on the scripted expert's demos (collected if missing)."""
     name = _agent(agent, memory)
     if not is_learned(name):
@@ -198,7 +201,7 @@ def train_(agent: str = typer.Option("", "--agent", help="a learned agent (see `
             check_writable_dir(path.parent, "--out")
         except ValueError as exc:
             fail(str(exc))
-    _train(spec, path, steps_, mode, device)
+    _train(spec, path, steps_, mode, device, replace)
 
 
 @app.command("run")
@@ -258,8 +261,9 @@ def collect_(env_id: str = EnvOpt,
              from_hdf5: bool = typer.Option(False, "--from-hdf5", help="convert LIBERO's recorded demonstrations "
                                             "(robomimic-layout HDF5 FILES, TFP/LIBERO-* envs) instead of running "
                                             "the expert"),
-             files: list[str] = typer.Argument(None, help="with --from-hdf5: the HDF5 files", show_default=False)
-             ) -> None:
+             files: list[str] = typer.Argument(None, help="with --from-hdf5: the HDF5 files", show_default=False),
+             replace: bool = typer.Option(False, "--replace", help="overwrite the dataset at the path (never a folder "
+                                          "that is not a tfp-bench dataset)")) -> None:
     """Collect scripted-expert demonstrations through the executor into a TensorDict memmap,
     or, with --from-hdf5, convert LIBERO's recorded demonstrations."""
     if out:
@@ -273,7 +277,8 @@ def collect_(env_id: str = EnvOpt,
         if not files:
             fail("--from-hdf5 needs one or more LIBERO demonstration files: tfp-bench collect --env "
                  "TFP/LIBERO-Object-v0 --from-hdf5 FILE...")
-        _convert(env_id, track, files, Path(out) if out else common.OUT.data / f"{env_id.replace('/', '_')}__{track}__hdf5")
+        _convert(env_id, track, files, Path(out) if out else common.OUT.data / f"{env_id.replace('/', '_')}__{track}__hdf5",
+                 replace)
         return
     _collect(env_id, episodes, track, schedule,
-             Path(out) if out else common.OUT.dataset_dir(env_id, track, schedule, episodes))
+             Path(out) if out else common.OUT.dataset_dir(env_id, track, schedule, episodes), replace)

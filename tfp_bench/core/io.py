@@ -66,3 +66,30 @@ def remove_stray_temps(folder: str | os.PathLike) -> list[Path]:
 def canonical_json(data: Any) -> str:
     """Key-sorted compact JSON, the input of config hashes."""
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def claim_output(path: str | os.PathLike, what: str, is_ours: Any, replace: bool = False) -> Path:
+    """``path`` as the place to write a ``what`` (a dataset folder, a checkpoint file), or
+    ValueError before anything is written: a path that exists must hold a ``what`` this tool
+    made (``is_ours(path)``; an empty folder counts as free) and is overwritten only with
+    ``replace``; anything else there is never touched, ``replace`` or not.
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp()); _ = (d / "notes.txt").write_text("mine")
+        >>> claim_output(d, "dataset", lambda p: False)
+        Traceback (most recent call last):
+        ...
+        ValueError: ... exists and is not a tfp-bench dataset; nothing was written (choose a new or empty path)
+    """
+    path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        return path
+    if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
+        return path
+    if path.is_symlink() or not is_ours(path):
+        raise ValueError(f"{path} exists and is not a tfp-bench {what}; nothing was written "
+                         "(choose a new or empty path)")
+    if not replace:
+        raise ValueError(f"{path} already holds a tfp-bench {what}; pass --replace (replace=True) to overwrite it")
+    return path

@@ -24,6 +24,8 @@ import numpy as np
 TRAIN_SEED_START = 0
 TEST_SEED_START = 1_000_000  # far above any training seed count we will ever collect
 MAX_TRAIN_SEEDS = TEST_SEED_START - TRAIN_SEED_START
+#: the most test episodes one evaluation (and one results file) may have
+MAX_TEST_EPISODES = 10_000
 
 EXPERT_STREAM = 7      # scripted experts (``tfp_bench.envs.expert_rng``)
 EXECUTOR_STREAM = 11   # the executor's random and jitter schedules
@@ -41,8 +43,8 @@ def train_seeds(n: int) -> list[int]:
 
 def test_seeds(n: int) -> list[int]:
     """The first ``n`` test seeds."""
-    if n < 1:
-        raise ValueError(f"number of test seeds must be >= 1, got {n}")
+    if not 1 <= n <= MAX_TEST_EPISODES:
+        raise ValueError(f"number of test seeds must be in [1, {MAX_TEST_EPISODES}], got {n}")
     return list(range(TEST_SEED_START, TEST_SEED_START + n))
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from tfp_bench.agents.base import Agent
-from tfp_bench.core.seeds import test_seeds
+from tfp_bench.core.seeds import MAX_TEST_EPISODES, test_seeds
 from tfp_bench.envs import check_obs_mode
 from tfp_bench.envs.perturbation import parse_perturbation
 from tfp_bench.harness.executor import ExecutorConfig
@@ -51,8 +51,9 @@ class EvalConfig:
         p = parse_perturbation(self.perturbation)
         object.__setattr__(self, "perturbation", None if p is None else p.name)
         check_obs_mode(self.env_id, self.track)  # unknown env ids and tracks fail before anything runs
-        if self.episodes < 1:
-            raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
+        if not 1 <= self.episodes <= MAX_TEST_EPISODES:
+            raise ValueError(f"EvalConfig.episodes must be in [1, {MAX_TEST_EPISODES}] (a results file holds at "
+                             f"most {MAX_TEST_EPISODES} episodes), got {self.episodes}")
         if self.workers < 1:
             raise ValueError(f"EvalConfig.workers must be >= 1, got {self.workers}")
         if isinstance(self.video, bool) or not isinstance(self.video, int) or self.video < 0:

@@ -55,16 +55,19 @@ def file_sha256(path: str | os.PathLike | None) -> str | None:
     return h.hexdigest()
 
 
-def code_version() -> dict[str, Any]:
-    root = Path(__file__).resolve().parent.parent
+def code_version(root: Path | None = None) -> dict[str, Any]:
+    """The package version, the git commit of ``root`` (default: this repository) and
+    whether its tracked files differ from it, results data and the README excepted."""
+    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
     commit, dirty = None, None
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                                 check=True, timeout=10).stdout.strip()
         # the whole repository (envs/ and agents/ are code outside this folder); result data
-        # under leaderboards/ is not code: rendering tables must not mark a run dirty
+        # under leaderboards/ and the README's results table (rendered with the board) are
+        # not code: rendering tables must not mark a run dirty
         status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)",
-                                 ":(top,exclude)leaderboards"], cwd=root,
+                                 ":(top,exclude)leaderboards", ":(top,exclude)README.md"], cwd=root,
                                 capture_output=True, text=True, check=True, timeout=10).stdout
         dirty = bool(status.strip())
     except (OSError, subprocess.SubprocessError):

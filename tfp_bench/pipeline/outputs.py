@@ -15,6 +15,8 @@ leaderboard is rendered by running in the repository.
 
 from __future__ import annotations
 
+import contextlib
+
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,5 +72,19 @@ def check_writable_dir(path: str | os.PathLike, what: str) -> Path:
                 raise ValueError(f"{what}: {p} is a file, not a folder; give a folder path")
             if not os.access(p, os.W_OK | os.X_OK):
                 raise ValueError(f"{what}: {p} is not writable")
-            return path
+            break
+    # access() does not know every file system (/proc, read-only mounts): make the missing
+    # folders, then take away what was made, so the check leaves nothing behind
+    missing = [p for p in (path, *path.parents) if not p.exists()][::-1]
+    made = []
+    try:
+        for p in missing:
+            p.mkdir()
+            made.append(p)
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot create the folder {path} ({exc.strerror or exc})") from exc
+    finally:
+        for p in reversed(made):
+            with contextlib.suppress(OSError):
+                p.rmdir()
     return path

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from tfp_bench.agents.checkpoint import default_path
+from tfp_bench.agents.checkpoint import claim_checkpoint, default_path
 from tfp_bench.agents.registry import learned_agent_names
 from tfp_bench.board.entries import SubmissionError, submit
 from tfp_bench.board.leaderboard import render
@@ -53,13 +53,15 @@ class Evaluation:
 
 
 def collect_demos(env_id: str, episodes: int, track: str, schedule: str, dest: Path,
-                  progress: Progress = Quiet()) -> dict[str, Any]:
+                  progress: Progress = Quiet(), replace: bool = False) -> dict[str, Any]:
     """Scripted-expert demonstrations on training seeds ``0..episodes-1`` into ``dest``
-    (``schedule`` may be ``mixed``); the dataset's meta."""
+    (``schedule`` may be ``mixed``; an existing dataset there only with ``replace``); the
+    dataset's meta."""
     schedules = demo_schedules(schedule)
     task = progress.add_task(f"collect {env_id}", total=episodes, status="")
     return collect(env_id, episodes, dest, track, ExecutorConfig(schedule=schedules[0]), schedules=schedules,
-                   on_episode=lambda i, r: progress.update(task, advance=1, status=f"expert ok: {r['success']}"))
+                   on_episode=lambda i, r: progress.update(task, advance=1, status=f"expert ok: {r['success']}"),
+                   replace=replace)
 
 
 def check_trainable(spec: RunSpec, device: str = "auto") -> None:
@@ -72,16 +74,19 @@ def check_trainable(spec: RunSpec, device: str = "auto") -> None:
 
 def train_agent(spec: RunSpec, out: Path | None = None, steps: int = 0, mode: str = TrainConfig.mode,
                 device: str = "auto", progress: Progress = Quiet(),
-                on_collect: Callable[[dict[str, Any]], None] | None = None) -> Path:
+                on_collect: Callable[[dict[str, Any]], None] | None = None, replace: bool = False) -> Path:
     """Train ``spec``'s learned agent on its budget's demonstrations (collected first when
     missing) into ``out`` (default: where evaluation looks, ``spec.checkpoint_path()``);
-    ``steps`` overrides the budget's optimiser steps. Returns the checkpoint's path."""
+    ``steps`` overrides the budget's optimiser steps. An existing checkpoint there is
+    replaced only with ``replace`` (any other file never), refused before collecting.
+    Returns the checkpoint's path."""
     check_trainable(spec, device)
     budget = get_budget(spec.agent.budget)
     if out is None:
         label = budget_label(spec.agent.budget, steps)
         out = spec.checkpoint_path() if label == spec.agent.budget else default_path(
             spec.agent.name, spec.env_id, spec.track, label, spec.agent.train_seed, spec.outputs.checkpoints)
+    claim_checkpoint(out, replace)
     data = spec.dataset_dir()
     if not (data / "meta.json").exists():
         meta = collect_demos(spec.env_id, budget.demos, spec.track, spec.demo_schedule(), data, progress)
@@ -90,7 +95,7 @@ def train_agent(spec: RunSpec, out: Path | None = None, steps: int = 0, mode: st
     n = steps or budget.steps
     cfg = TrainConfig(steps=n, mode=mode, seed=spec.agent.train_seed, log_every=max(1, min(100, n // 20)))
     task = progress.add_task(f"train {spec.agent.name} ({mode})", total=n, status="")
-    return train(data, spec.agent.name, out, cfg, device=device, on_log=lambda e: progress.update(
+    return train(data, spec.agent.name, out, cfg, device=device, replace=replace, on_log=lambda e: progress.update(
         task, completed=e["step"], status=f"loss {e['loss']:.4f}  {e['chunks_per_s']:.0f} chunks/s"))
 
 

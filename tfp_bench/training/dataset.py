@@ -26,14 +26,14 @@ import hashlib
 import json
 import shutil
 from collections.abc import Callable
-from dataclasses import replace
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import torch
 from tensordict import TensorDict
 
-from tfp_bench.core.io import write_json_atomic
+from tfp_bench.core.io import claim_output, write_json_atomic
 from tfp_bench.core.seeds import train_seeds
 from tfp_bench.harness.executor import ExecutorConfig
 from tfp_bench.harness.session import Session
@@ -57,13 +57,15 @@ def dataset_hash(td: TensorDict) -> str:
 def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
             executor: ExecutorConfig = ExecutorConfig(),
             on_episode: Callable[[int, dict[str, Any]], None] | None = None,
-            schedules: tuple[str, ...] | None = None) -> dict[str, Any]:
+            schedules: tuple[str, ...] | None = None, replace: bool = False) -> dict[str, Any]:
     """Collect ``episodes`` expert episodes into folder ``out``; returns its meta.
     ``schedules`` (default: ``executor``'s own): episode i runs under ``schedules[i % len]``
-    with ``executor``'s other settings (``executor.demo_schedules("mixed")`` for a mix)."""
-    out = Path(out)
+    with ``executor``'s other settings (``executor.demo_schedules("mixed")`` for a mix).
+    ``out`` must be new, empty or (with ``replace``) a dataset (``claim_dataset``), checked
+    before the first episode."""
+    out = claim_dataset(out, replace)
     schedules = tuple(schedules or (executor.schedule,))
-    sessions = [Session.build(env_id, track, "oracle", replace(executor, schedule=s)) for s in schedules]
+    sessions = [Session.build(env_id, track, "oracle", dataclasses.replace(executor, schedule=s)) for s in schedules]
     session = sessions[0]
     obs_keys = [k for k in session.policy.obs_keys if k != "instruction"]
     seeds = train_seeds(episodes)
@@ -91,21 +93,54 @@ def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
             on_episode(i, record)
     for sess in sessions:
         sess.close()
-    return write_dataset(out, parts, {
+    return write_dataset(out, parts, replace=replace, meta={
         "env_id": env_id, "track": track, "executor": executor.to_dict(), "schedules": list(schedules),
         "control_dt": session.chunked.control_dt, "horizon": executor.horizon,
         "seeds": seeds, "episodes": len(seeds), "instructions": instructions, "obs_keys": obs_keys,
         "expert_success": sum(o["success"] for o in outcomes)})
 
 
-def write_dataset(out: str | Path, parts: list[TensorDict], meta: dict[str, Any]) -> dict[str, Any]:
+DATASET_ENTRIES = frozenset({"data", "meta.json"})
+
+
+def is_dataset(path: str | Path) -> bool:
+    """Whether folder ``path`` is a dataset this tool wrote (or the partial one a killed
+    write left): nothing in it but ``data/`` and ``meta.json``, and a meta.json, if there
+    is one, that is a JSON object with the dataset hash."""
+    path = Path(path)
+    if not path.is_dir() or path.is_symlink():
+        return False
+    names = {p.name for p in path.iterdir()}
+    if not names <= DATASET_ENTRIES or ((path / "data").exists() and not (path / "data").is_dir()):
+        return False
+    if "meta.json" in names:
+        try:
+            meta = json.loads((path / "meta.json").read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            return False
+        return isinstance(meta, dict) and isinstance(meta.get("sha256"), str)
+    return True
+
+
+def claim_dataset(out: str | Path, replace: bool = False) -> Path:
+    """``out`` as a dataset folder to write (``core.io.claim_output``), or ValueError."""
+    return claim_output(out, "dataset", is_dataset, replace)
+
+
+def write_dataset(out: str | Path, parts: list[TensorDict], meta: dict[str, Any],
+                  replace: bool = False) -> dict[str, Any]:
     """Write the episodes' rows ``parts`` (each batch [T], the fields of the module
     docstring) and ``meta`` (plus ``queries`` and ``sha256``) to folder ``out``, which
-    appears whole or not at all; returns the meta."""
-    out = Path(out)
+    appears whole or not at all; returns the meta. An existing dataset at ``out`` is
+    replaced only with ``replace``, and nothing else is ever deleted (``claim_dataset``;
+    the ``.partial`` folder beside it is this tool's only when ``is_dataset`` says so)."""
+    out = claim_dataset(out, replace)
     data = torch.cat(parts, dim=0)
     tmp = out.with_name(out.name + ".partial")
-    if tmp.exists():
+    if tmp.exists() or tmp.is_symlink():
+        if not is_dataset(tmp):
+            raise ValueError(f"{tmp} exists and is not a partial tfp-bench dataset; nothing was written "
+                             "(move it away or choose another path)")
         shutil.rmtree(tmp)
     data.memmap_(str(tmp / "data"))
     meta = {**meta, "queries": int(data.batch_size[0]), "sha256": dataset_hash(data)}

@@ -31,7 +31,7 @@ from tensordict import TensorDict
 
 from tfp_bench.envs import check_obs_mode, task_spec, track_env_kwargs
 from tfp_bench.harness.executor import ExecutorConfig
-from tfp_bench.training.dataset import write_dataset
+from tfp_bench.training.dataset import claim_dataset, write_dataset
 
 
 def _demo_index(name: str) -> int:
@@ -99,13 +99,14 @@ def read_demos(path: str | Path) -> tuple[Any, list[tuple[str, np.ndarray, np.nd
 
 
 def convert_hdf5(files: Sequence[str | Path], env_id: str, out: str | Path, track: str = "state",
-                 horizon: int = ExecutorConfig().horizon) -> dict[str, Any]:
+                 horizon: int = ExecutorConfig().horizon, replace: bool = False) -> dict[str, Any]:
     """Convert LIBERO demonstration files of suite ``env_id`` into a dataset folder ``out``
-    (see the module docstring); returns its meta, with ``replay_success`` and, per
-    demonstration, whether the replay agreed with the recording."""
+    (see the module docstring; an existing one only with ``replace``); returns its meta,
+    with ``replay_success`` and, per demonstration, whether the replay agreed with the
+    recording."""
     import gymnasium as gym
 
-
+    claim_dataset(out, replace)
     check_obs_mode(env_id, track)
     if task_spec(env_id).simulator != "libero":
         raise ValueError(f"--from-hdf5 converts LIBERO demonstrations: the env must be a TFP/LIBERO-* id, got {env_id!r}")
@@ -130,7 +131,7 @@ def convert_hdf5(files: Sequence[str | Path], env_id: str, out: str | Path, trac
     finally:
         env.close()
     obs_keys = sorted(k for k in parts[0].keys() if k not in _ROW_KEYS)
-    return write_dataset(out, parts, {
+    return write_dataset(out, parts, replace=replace, meta={
         "env_id": env_id, "track": track,
         "executor": ExecutorConfig(schedule="full", horizon=horizon).to_dict(), "schedules": ["full"],
         "control_dt": control_dt, "horizon": horizon, "seeds": [], "episodes": len(sources),

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from tfp_bench.agents.checkpoint import save_checkpoint
+from tfp_bench.agents.checkpoint import claim_checkpoint, save_checkpoint
 from tfp_bench.agents.configs import PolicyConfig, config_for
 from tfp_bench.agents.features import CAMERA_KEYS, STATE_KEYS, build_vocab, flatten_state, tokenize
 from tfp_bench.agents.model import MemoryPolicy
@@ -145,9 +145,12 @@ def _unroll(policy: MemoryPolicy, demos: Demos, idx: torch.Tensor, valid: torch.
 
 def train(dataset: str | Path, agent: str, out: str | Path, cfg: TrainConfig = TrainConfig(),
           policy_overrides: dict[str, Any] | None = None,
-          on_log: Callable[[dict[str, Any]], None] | None = None, device: str = "auto") -> Path:
+          on_log: Callable[[dict[str, Any]], None] | None = None, device: str = "auto",
+          replace: bool = False) -> Path:
     """Train ``agent`` on a dataset folder on ``device`` (see ``resolve_device``); write the
-    checkpoint (CPU tensors) to ``out``; return its path."""
+    checkpoint (CPU tensors) to ``out``; return its path. ``out`` must be new or (with
+    ``replace``) a checkpoint (``claim_checkpoint``), checked before training starts."""
+    claim_checkpoint(out, replace)
     dev = resolve_device(device)
     demos = Demos(dataset, (policy_overrides or {}).get("max_tokens", config_for(agent).max_tokens))
     pcfg: PolicyConfig = config_for(agent, **{**env_policy_defaults(demos.meta["env_id"], demos.chunk.shape[-1]),
