@@ -22,6 +22,9 @@ from tfp_bench.core.wire import PROTOCOL, packb, unpackb
 
 DEFAULT_TIMEOUT = 30.0
 
+#: the longest belief vector a served agent may report per query (it goes into memory traces)
+MAX_MEMORY_DIM = 4096
+
 
 class RemoteAgent(Agent):
     """The agent a policy server serves, queried once per executor query."""
@@ -86,7 +89,15 @@ class RemoteAgent(Agent):
         reply = self._ask({"obs": sent, "dt": float(dt), "instruction": str(instruction)}, "a chunk")
         if "actions" not in reply:
             raise AgentError(f"the policy server at {self.url} answered without 'actions' (keys {sorted(reply)})")
-        self._memory = reply.get("memory")
+        memory = reply.get("memory")
+        if memory is not None:
+            memory = np.asarray(memory)
+            if memory.dtype.kind not in "fiu" or memory.ndim != 1 or not 0 < memory.size <= MAX_MEMORY_DIM:
+                raise AgentError(f"the policy server at {self.url} sent a 'memory' of shape {memory.shape} and dtype "
+                                 f"{memory.dtype}; expected a real vector of 1 to {MAX_MEMORY_DIM} values")
+            if not np.isfinite(memory).all():
+                raise AgentError(f"the policy server at {self.url} sent a 'memory' with NaN or inf values")
+        self._memory = memory
         return np.asarray(reply["actions"])
 
     def memory_state(self) -> np.ndarray | None:

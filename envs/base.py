@@ -166,7 +166,7 @@ class TaskEnv(gym.Env):
         if self.info_mode == "numeric":
             info = self._numeric_info(info)
             info["failure_tag"] = failure_code(info["failure_tag"])
-            check_numeric_info(info, type(self).__name__)
+            info = check_numeric_info(info, type(self).__name__)
         return info
 
     def _reset_info(self, info: dict[str, Any]) -> dict[str, Any]:

@@ -51,3 +51,36 @@ def choose_gl_backend() -> str | None:
 
 
 GL_BACKEND: str | None = choose_gl_backend()
+
+
+# --------------------------------------------------------------- fork safety
+# An OpenGL context (EGL or OSMesa) does not survive fork(): a child that makes a context
+# after its parent made one hangs inside the driver (Gymnasium's AsyncVectorEnv and
+# TorchRL's ParallelEnv fork by default on Linux). Every place that makes a context records
+# it here first; a child forked after that refuses to make one, with the way out.
+_made_context = False
+_forked_after_context = False
+
+FORK_REFUSAL = ("this process was forked after its parent made an OpenGL context ({what} needs one, and a context "
+                "made after fork() hangs in the driver). Use spawned workers, with the env id's module prefix so "
+                "each worker registers the envs: gym.make_vec('tfp_bench:TFP/...', num_envs, vectorization_mode="
+                "'async', vector_kwargs={{'context': 'spawn'}}), or TorchRL's ParallelEnv with "
+                "mp_start_method='spawn'; a state-mode A1 env makes no context and forks freely")
+
+
+def _after_fork_in_child() -> None:
+    global _forked_after_context
+    _forked_after_context = _forked_after_context or _made_context
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def claim_gl_context(what: str) -> None:
+    """Call before making an OpenGL context (``what`` names who makes it): RuntimeError in a
+    process forked after its parent made one (``FORK_REFUSAL``), else record that this
+    process now has one."""
+    global _made_context
+    if _forked_after_context:
+        raise RuntimeError(FORK_REFUSAL.format(what=what))
+    _made_context = True

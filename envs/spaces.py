@@ -232,15 +232,24 @@ def decode_events(flags: Any, names: tuple[str, ...]) -> list[str]:
 
 
 def check_numeric_info(info: dict[str, Any], env_name: str) -> dict[str, Any]:
-    """``info`` if every value is a bool, int, float or a numeric NumPy array/scalar, else a
-    TypeError naming the key (a task that adds an info key must give its numeric form)."""
+    """``info`` with every value a numeric NumPy array or scalar (Python bools, ints and
+    floats become ``np.bool_``, ``np.int64`` and ``np.float64``, which TorchRL's info readers
+    take), else a TypeError naming the key (a task that adds an info key must give its
+    numeric form)."""
+    out = {}
     for key, value in info.items():
-        ok = (isinstance(value, (bool, int, float, np.bool_, np.number))
-              or (isinstance(value, np.ndarray) and value.dtype.kind in "biuf"))
+        if isinstance(value, (bool, np.bool_)):
+            value = np.bool_(value)
+        elif isinstance(value, int) and not isinstance(value, np.number):
+            value = np.int64(value)
+        elif isinstance(value, float):
+            value = np.float64(value)
+        ok = isinstance(value, np.number | np.bool_) or (isinstance(value, np.ndarray) and value.dtype.kind in "biuf")
         if not ok:
             raise TypeError(f"{env_name}: info[{key!r}] is {type(value).__name__}, which has no numeric "
                             f"form; give it one in the task's numeric info")
-    return info
+        out[key] = value
+    return out
 
 
 def validate_box_action(action: Any, space: spaces.Box) -> np.ndarray:

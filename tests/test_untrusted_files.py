@@ -150,3 +150,73 @@ def test_checkpoint_state_dict_must_hold_tensors(tmp_path):
     with pytest.raises(ValueError, match=r"corrupt checkpoint .*odd\.pt: state_dict entry 'layer.weight' "
                                          r"is not a named tensor"):
         load_checkpoint(path)
+
+
+# ------------------------------------------------------------------ memory traces
+def _trace(tmp_path: Path) -> Path:
+    from tfp_bench.harness.memory_trace import write_trace
+
+    data = TensorDict({"dt": torch.full((4,), 0.5), "query_step": torch.arange(4), "stage": torch.zeros(4, dtype=torch.long),
+                       "success": torch.zeros(4, dtype=torch.bool), "h": torch.randn(4, 8),
+                       "event_chunk": torch.tensor([1, 2]), "event_step": torch.tensor([7, 13])}, batch_size=[])
+    return write_trace(tmp_path, 5, data, ("grasp", "place"), {"agent": "tfp"})
+
+
+def test_a_recorded_trace_reads_back_whole(tmp_path):
+    from tfp_bench.harness.memory_trace import read_trace
+
+    _trace(tmp_path)
+    tr = read_trace(tmp_path, 5, True)
+    assert tr.names == ("grasp", "place") and tr.queries == 4 and tr.get("h").shape == (4, 8)
+    assert tr.meta == {"agent": "tfp"} and tr.get("event_step").tolist() == [7, 13]
+
+
+def _edit_layout(folder: Path, edit) -> None:
+    layout = json.loads((folder / "meta.json").read_text())
+    edit(layout)
+    (folder / "meta.json").write_text(json.dumps(layout))
+
+
+@pytest.mark.parametrize("attack,says", [
+    ("truncated_h", "a truncated or altered trace"),
+    ("emptied_dt", "a truncated or altered trace"),
+    ("huge_shape", "more than a trace entry's"),
+    ("no_names", "'names' must be a list"),
+    ("complex_dtype", "dtype must be one of"),
+    ("class_os_system", None),
+    ("pickled_entry", "dtype must be one of"),
+    ("short_events", "one per event name"),
+    ("not_json", "not JSON"),
+])
+def test_a_hostile_trace_folder_runs_nothing_changes_nothing_and_is_refused_clearly(attack, says, tmp_path):
+    from tfp_bench.harness.memory_trace import read_trace
+
+    folder = _trace(tmp_path)
+    marker = tmp_path / "ran"
+    if attack == "truncated_h":
+        (folder / "h.memmap").write_bytes((folder / "h.memmap").read_bytes()[:40])
+    elif attack == "emptied_dt":
+        (folder / "dt.memmap").write_bytes(b"")
+    elif attack == "huge_shape":
+        _edit_layout(folder, lambda m: m["h"].update(shape=[2**30, 2**10]))
+    elif attack == "no_names":
+        (folder / "events.json").write_text(json.dumps({"agent": "tfp"}))
+    elif attack == "complex_dtype":
+        _edit_layout(folder, lambda m: m["h"].update(dtype="torch.complex64"))
+    elif attack == "class_os_system":
+        _edit_layout(folder, lambda m: m.update(_class="os:system", _type="<class 'os.system'>"))
+    elif attack == "pickled_entry":
+        (folder / "evil.pickle").write_bytes(pickle.dumps(_Payload(marker)))
+        _edit_layout(folder, lambda m: m.update(evil={"type": "pickle", "dtype": None, "shape": [1]}))
+    elif attack == "short_events":
+        (folder / "events.json").write_text(json.dumps({"names": ["grasp"]}))
+    elif attack == "not_json":
+        (folder / "meta.json").write_bytes(b"\xff\xfe not json")
+    sizes = {p.name: p.stat().st_size for p in folder.iterdir()}
+    if says is None:
+        assert read_trace(tmp_path, 5, True).queries == 4    # the class names are never imported
+    else:
+        with pytest.raises(ValueError, match=says):
+            read_trace(tmp_path, 5, True)
+    assert not marker.exists()
+    assert {p.name: p.stat().st_size for p in folder.iterdir()} == sizes   # read only: nothing grown back

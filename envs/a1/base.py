@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+from ..rendering import claim_gl_context
 from ..base import TaskEnv
 from ..inputs import is_int
 from ..perturbation import EpisodePerturbation
@@ -593,6 +594,7 @@ class A1TaskEnv(TaskEnv):
             raise ValueError(f"unknown camera {camera!r}; valid cameras: {', '.join(CAMERAS)}")
         if self._renderer is None:
             h, w = self.config.image_size
+            claim_gl_context(f"{type(self).__name__}'s {camera} camera")
             try:
                 self._renderer = mujoco.Renderer(self.model, height=h, width=w)
             except Exception as exc:  # no GL context: say why instead of MuJoCo's message

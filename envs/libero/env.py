@@ -20,6 +20,7 @@ from gymnasium import spaces
 from tfp_bench.core.seeds import TEST_SEED_START, stream
 
 from .. import rendering  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+from ..rendering import claim_gl_context
 from ..base import TaskEnv
 from ..inputs import is_int
 from ..perturbation import EpisodePerturbation
@@ -530,6 +531,7 @@ class LiberoEnv(TaskEnv):
         return env
 
     def _build(self, bddl_file: str):
+        claim_gl_context("a LIBERO scene (robosuite makes an offscreen context even in state mode)")
         lib = libero_modules()
         h, w = self.config.image_size
         rgb = bool(self.cameras)

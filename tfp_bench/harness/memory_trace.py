@@ -105,16 +105,93 @@ def write_trace(run_dir: str | Path, seed: int, data: TensorDict, names: tuple[s
     return final
 
 
+#: what a trace folder may hold: the dtypes a trace writes, and at most this many bytes per entry
+TRACE_DTYPES: dict[str, np.dtype] = {"torch.float32": np.dtype("<f4"), "torch.int64": np.dtype("<i8"),
+                                     "torch.bool": np.dtype("bool")}
+MAX_ENTRY_BYTES = 256 * 2**20
+MAX_JSON_BYTES = 4 * 2**20
+_PER_QUERY = ("dt", "query_step", "stage", "success")
+_PER_EVENT = ("event_chunk", "event_step")
+
+
+def _json_file(path: Path) -> Any:
+    size = path.stat().st_size
+    if size > MAX_JSON_BYTES:
+        raise ValueError(f"{path}: {size} bytes, more than a trace's {MAX_JSON_BYTES}")
+    try:
+        return json.loads(path.read_bytes())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not JSON ({exc})") from exc
+
+
+def _read_entry(path: Path, key: str, spec: Any) -> torch.Tensor:
+    """One ``<key>.memmap`` of a trace folder, read (never mapped for writing) after its
+    declared dtype and shape are checked against the allowlist, the size limit and the
+    file's own size."""
+    where = f"{path / 'meta.json'}: entry {key!r}"
+    if not isinstance(spec, dict):
+        raise ValueError(f"{where}: expected an object with dtype and shape, got {type(spec).__name__}")
+    dtype = TRACE_DTYPES.get(spec.get("dtype"))
+    if dtype is None:
+        raise ValueError(f"{where}: dtype must be one of {sorted(TRACE_DTYPES)}, got {spec.get('dtype')!r}")
+    shape = spec.get("shape")
+    if (not isinstance(shape, list) or not 1 <= len(shape) <= 3
+            or not all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n <= 2**31 for n in shape)):
+        raise ValueError(f"{where}: shape must be 1 to 3 non-negative integers, got {shape!r}")
+    n_bytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if n_bytes > MAX_ENTRY_BYTES:
+        raise ValueError(f"{where}: shape {shape} needs {n_bytes} bytes, more than a trace entry's {MAX_ENTRY_BYTES}")
+    if n_bytes == 0:
+        return torch.from_numpy(np.zeros(shape, dtype=dtype))
+    file = path / f"{key}.memmap"
+    if not file.is_file() or file.is_symlink():
+        raise ValueError(f"{where}: {file.name} is missing (or not a plain file)")
+    size = file.stat().st_size
+    if size != n_bytes:
+        raise ValueError(f"{where}: {file.name} has {size} bytes, shape {shape} of {spec['dtype']} needs {n_bytes} "
+                         "(a truncated or altered trace)")
+    with open(file, "rb") as f:
+        array = np.frombuffer(f.read(), dtype=dtype).reshape(shape)
+    return torch.from_numpy(array.copy())
+
+
 def read_trace(run_dir: str | Path, seed: int, success: bool) -> Trace:
-    """The trace of episode ``seed`` of a run folder, or ValueError saying what is missing."""
+    """The trace of episode ``seed`` of a run folder, or ValueError saying what is missing
+    or malformed. The folder is untrusted: it is only read (never mapped for writing, so a
+    truncated file is never grown back), its JSON is plain data (TensorDict's ``_class`` and
+    ``_type`` are not imported), and every entry's dtype, shape and size is checked before
+    it is read, no pickle anywhere."""
     path = trace_path(run_dir, seed)
     if not has_trace(run_dir, seed):
         raise ValueError(f"run folder {run_dir} has no memory trace for seed {seed} (expected {path}); evaluate "
                          "with --record-memory to record one")
-    meta = json.loads((path / "events.json").read_text())
-    names = tuple(meta.pop("names"))
-    data = TensorDict.load_memmap(str(path))
-    return Trace(int(seed), data, names, bool(success), meta)
+    meta = _json_file(path / "events.json")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path / 'events.json'}: expected a JSON object, got {type(meta).__name__}")
+    names = meta.pop("names", None)
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"{path / 'events.json'}: 'names' must be a list of event names (strings), got {names!r}")
+    if not (path / "meta.json").is_file():
+        raise ValueError(f"{path}: no meta.json (not a trace this tool wrote)")
+    layout = _json_file(path / "meta.json")
+    if not isinstance(layout, dict):
+        raise ValueError(f"{path / 'meta.json'}: expected a JSON object, got {type(layout).__name__}")
+    entries = {k: v for k, v in layout.items() if not k.startswith("_") and k not in ("shape", "device")}
+    for key in entries:
+        if not key.isidentifier():
+            raise ValueError(f"{path / 'meta.json'}: entry name {key!r} is not an identifier")
+    missing = [k for k in (*_PER_QUERY, *_PER_EVENT) if k not in entries]
+    if missing:
+        raise ValueError(f"{path / 'meta.json'}: missing entries {missing}")
+    data = {k: _read_entry(path, k, v) for k, v in entries.items()}
+    t = data["dt"].shape[0]
+    for key, value in data.items():
+        want = len(names) if key in _PER_EVENT else t
+        if value.shape[0] != want or (key in (*_PER_QUERY, *_PER_EVENT) and value.dim() != 1):
+            raise ValueError(f"{path / 'meta.json'}: entry {key!r} has shape {tuple(value.shape)}, expected "
+                             f"({want}{', ...' if key not in (*_PER_QUERY, *_PER_EVENT) else ''}) "
+                             f"({'one per event name' if key in _PER_EVENT else 'one per query'})")
+    return Trace(int(seed), TensorDict(data, batch_size=[]), tuple(names), bool(success), meta)
 
 
 def load_traces(run_dir: str | Path, successful_only: bool = False) -> list[Trace]:

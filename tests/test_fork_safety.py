@@ -1,0 +1,51 @@
+"""An OpenGL context does not survive fork(): a child forked after its parent rendered
+refuses to make one with a clear error (instead of hanging in the driver), a state-mode A1
+env still works there, and numeric info values are NumPy scalars (TorchRL's reader)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.mujoco
+
+_CHILD = """
+import os, gymnasium as gym, tfp_bench
+env = gym.make("TFP/ObjectSwap-v2", obs_mode="rgb"); env.reset(seed=0)
+r, w = os.pipe()
+pid = os.fork()
+if pid == 0:
+    os.close(r)
+    msg = ""
+    try:
+        state = gym.make("TFP/ObjectSwap-v2"); state.reset(seed=1); state.step(state.action_space.sample())
+        msg = "state ok;"
+        gym.make("TFP/ObjectSwap-v2", obs_mode="rgb").reset(seed=1)
+        msg += "rgb made a context"
+    except RuntimeError as exc:
+        msg += "refused: " + str(exc)
+    os.write(w, msg.encode()); os._exit(0)
+os.close(w)
+print(os.read(r, 1 << 16).decode()); os.waitpid(pid, 0)
+"""
+
+
+def test_a_child_forked_after_a_render_refuses_a_context_and_says_to_spawn():
+    out = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=300, check=True)
+    said = out.stdout.strip().splitlines()[-1]
+    assert said.startswith("state ok;refused: this process was forked after its parent made an OpenGL context"), said
+    assert "'context': 'spawn'" in said and "tfp_bench:TFP/" in said
+
+
+def test_numeric_info_values_are_numpy():
+    env = gym.make("TFP/CountingPickPlace-v2", info="numeric")
+    _, info = env.reset(seed=3)
+    _, _, _, _, info = env.step(np.zeros(5))
+    for key, value in info.items():
+        assert isinstance(value, np.ndarray | np.bool_ | np.number), (key, type(value))
+    assert isinstance(info["success"], np.bool_) and isinstance(info["elapsed_steps"], np.integer)
+    env.close()
