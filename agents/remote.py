@@ -11,6 +11,8 @@ names the failed seeds, and running it again runs only those, on a new connectio
 
 from __future__ import annotations
 
+import os
+
 from collections.abc import Mapping
 from typing import Any
 
@@ -52,9 +54,13 @@ class RemoteAgent(Agent):
         except (OSError, TimeoutError) as exc:
             raise ValueError(f"cannot reach the policy server at {self.url}: {type(exc).__name__}: {exc}") from exc
         c = self.ctx
-        meta = self._ask({"context": {"env_id": c.env_id, "obs_mode": c.obs_mode, "horizon": c.horizon,
-                                      "action_low": list(c.action_low), "action_high": list(c.action_high),
-                                      "control_dt": c.control_dt}}, "its agent", error=ValueError)
+        hello: dict[str, Any] = {"context": {"env_id": c.env_id, "obs_mode": c.obs_mode, "horizon": c.horizon,
+                                             "action_low": list(c.action_low), "action_high": list(c.action_high),
+                                             "control_dt": c.control_dt}}
+        token = c.options.get("token") or os.environ.get("TFP_SERVE_TOKEN")
+        if token:
+            hello["token"] = str(token)
+        meta = self._ask(hello, "its agent", error=ValueError)
         if meta.get("protocol") != PROTOCOL:
             raise ValueError(f"the server at {self.url} speaks {meta.get('protocol')!r}, this client {PROTOCOL!r}")
         self.served = {k: meta.get(k) for k in ("agent", "config", "checkpoint_sha256")}

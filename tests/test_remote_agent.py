@@ -122,12 +122,9 @@ def test_bad_addresses_and_refusals_are_clear(checkpoint, tmp_path):
     with pytest.raises(ValueError, match="cannot reach the policy server at ws://127.0.0.1:9"):
         evaluate(EvalConfig(env_id=ENV, agent="remote", episodes=1, agent_options={"remote": "ws://127.0.0.1:9",
                                                                                    "timeout": 2}), tmp_path / "b")
-    proc, url = _serve("--agent", "oracle")  # privileged: refused when a client asks for it
-    try:
-        with pytest.raises(ValueError, match="is privileged"):
-            evaluate(EvalConfig(env_id=ENV, agent="remote", episodes=1, agent_options={"remote": url}), tmp_path / "c")
-    finally:
-        _stop(proc)
+    out = subprocess.run([sys.executable, "-c", "from tfp_bench.cli import app; app()", "serve", "--agent", "oracle",
+                          "--port", "0"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "is privileged" in " ".join(out.stdout.split())   # refused before it listens
 
 
 def test_the_wire_format_is_openpis():

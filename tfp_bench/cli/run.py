@@ -17,7 +17,7 @@ from tfp_bench.harness.workers import Terminated
 from tfp_bench.pipeline import steps
 from tfp_bench.pipeline.outputs import check_writable_dir
 from tfp_bench.pipeline.spec import RunSpec, agent_or_memory, perturbation_conditions
-from tfp_bench.serving.server import serve
+from tfp_bench.serving.server import check_servable, serve
 from tfp_bench.training.config import MODES
 from tfp_bench.training.hdf5_demos import convert_hdf5
 
@@ -109,16 +109,23 @@ def serve_(agent: str = typer.Option("", "--agent", help="the agent to serve (se
                                           "client's env and track)"),
            budget: str | None = BudgetOpt, train_seed: int = TrainSeedOpt, noise_scale: float | None = NoiseOpt,
            host: str = typer.Option("127.0.0.1", help="address to listen on"),
-           port: int = typer.Option(8000, min=0, max=65535, help="port (0: any free one, printed)")) -> None:
+           port: int = typer.Option(8000, min=0, max=65535, help="port (0: any free one, printed)"),
+           token: str = typer.Option("", envvar="TFP_SERVE_TOKEN", show_default=False,
+                                     help="shared token (>= 16 characters) every client must send; clients read "
+                                          "it from TFP_SERVE_TOKEN [env: TFP_SERVE_TOKEN]")) -> None:
     """Serve an agent over a websocket (openpi-style msgpack), for `eval --agent remote
     --remote ws://HOST:PORT` on other machines; one agent per connection."""
     name = _agent(agent, memory)
-    if name == "remote":
-        fail("the remote agent cannot be served (it is the client)")
+    try:
+        check_servable(name)
+    except ValueError as exc:
+        fail(str(exc))
     spec = _spec(name, checkpoint=checkpoint, budget=budget, train_seed=train_seed, noise_scale=noise_scale)
     try:
         serve(name, spec.agent.lookup_options(spec.outputs.checkpoints), host, port,
-              ready=lambda url: print(f"serving {name} on {url}", flush=True))
+              ready=lambda url: print(f"serving {name} on {url}", flush=True), token=token or None)
+    except ValueError as exc:
+        fail(str(exc))
     except OSError as exc:
         fail(f"cannot listen on {host}:{port}: {exc}")
 
