@@ -18,7 +18,10 @@ called by the class's ``package.module:Class`` target (``--memory`` on the CLI);
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -211,11 +214,29 @@ MEMORIES: dict[str, MemorySpec] = {
 ENTRY_POINT_GROUP = "tfp_bench.memories"
 
 
-def plugin_memories() -> dict[str, str]:
-    """Memory name -> ``module:Class`` of the installed entry points (a built-in name wins)."""
+def _path_state() -> tuple[tuple[str, int], ...]:
+    """sys.path with each folder's modification time: installing a package changes it."""
+    out = []
+    for entry in sys.path:
+        try:
+            out.append((entry, os.stat(entry or ".").st_mtime_ns))
+        except OSError:
+            out.append((entry, -1))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=4)
+def _scan_plugins(state: tuple[tuple[str, int], ...]) -> tuple[tuple[str, str], ...]:
     from importlib.metadata import entry_points
 
-    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in MEMORIES}
+    return tuple((ep.name, ep.value) for ep in entry_points(group=ENTRY_POINT_GROUP))
+
+
+def plugin_memories() -> dict[str, str]:
+    """Memory name -> ``module:Class`` of the installed entry points (a built-in name wins).
+    The scan of installed packages (about 80 ms) is kept until sys.path or one of its
+    folders changes, which installing a package does."""
+    return {name: value for name, value in _scan_plugins(_path_state()) if name not in MEMORIES}
 
 
 def memory_names() -> tuple[str, ...]:

@@ -33,6 +33,16 @@ def _spec(**kw):
     ({"agents": ["tfp"], "envs": [ENV], "episodes": True}, "episodes must be int"),
     ({"agents": ["tfp"], "envs": [ENV], "perturbations": ["wind:2"]}, "wind"),
     ({"agents": [], "envs": [ENV]}, "agents is empty"),
+    ({"agents": ["tfp"], "envs": [ENV], "episodes": 10**15}, r"episodes must be in \[1, 10000\]"),
+    ({"agents": ["tfp"], "envs": [ENV], "workers": 10**6}, r"workers must be in \[1, 64\]"),
+    ({"agents": ["tfp"], "envs": [ENV], "noise_scale": float("nan")}, "noise_scale must be a finite number"),
+    ({"agents": ["tfp"], "envs": [ENV], "noise_scale": float("inf")}, "noise_scale must be a finite number"),
+    ({"agents": ["tfp"], "envs": [ENV], "noise_scale": -1.0}, "noise_scale must be a finite number >= 0"),
+    ({"agents": ["tfp"], "envs": [ENV], "train_seeds": [-1]}, r"train_seeds must be in \[0, 2147483647\]"),
+    ({"agents": ["tfp"], "envs": [ENV], "train_seeds": [2**63 - 1]}, "train_seeds must be in"),
+    ({"agents": ["tfp"], "envs": [ENV], "perturbations": ["layout:2"]}, "does not support the layout perturbation"),
+    ({"agents": ["tfp", "tfp"], "envs": [ENV]}, r"agents lists \['tfp'\] more than once"),
+    ({"agents": ["tfp"], "envs": [ENV], "train_seeds": list(range(2000))}, "at most 1000"),
 ])
 def test_bad_specs_say_what_is_wrong(doc, message):
     with pytest.raises(ValueError, match=message):
@@ -147,3 +157,56 @@ def test_every_committed_spec_names_a_committed_table(path, committed_jobs):
                if (spec.track, e, a, sch, p, (steps, seed, spec.noise_scale) if spec.is_learned(a) else None)
                not in committed_jobs]
     assert not missing, f"{path.name}: jobs with no committed results file: {missing}"
+
+
+def test_a_deeply_nested_or_huge_spec_file_is_refused_clearly(tmp_path):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("agents = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(ValueError, match="nested too deeply|cannot be parsed"):
+        load_spec(deep)
+    huge = tmp_path / "huge.toml"
+    huge.write_text("# " + "x" * (2 << 20) + "\n")
+    with pytest.raises(ValueError, match="more than a spec's"):
+        load_spec(huge)
+
+
+def test_a_dry_run_of_a_thousand_jobs_plans_in_seconds():
+    import time
+
+    spec = parse_spec({"agents": ["tfp", "gru", "reactive", "s4d", "tfp-no-dt"],
+                       "envs": ["TFP/ObjectSwap-v2", "TFP/CountingPickPlace-v2", ENV, "TFP/ObjectSwap-v1"],
+                       "train_seeds": list(range(50))})
+    t0 = time.perf_counter()
+    _, jobs = plan(spec)
+    assert len(jobs) == 1000 and time.perf_counter() - t0 < 20   # 0.8 s on an idle core; 167 s before
+
+
+@pytest.mark.mujoco
+def test_sigterm_stops_the_whole_sweep_and_says_what_finished(tmp_path):
+    """A sweep of three long jobs, one at a time: SIGTERM while the first runs ends it (and
+    its evaluation process group), the two queued never start, and the sweep says so."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = tmp_path / "long.toml"
+    spec.write_text(f'agents = ["random", "intercept-memoryless", "intercept-ref"]\nenvs = ["{ENV}"]\n'
+                    'episodes = 10000\n')
+    proc = subprocess.Popen([sys.executable, "-c", "from tfp_bench.cli import app; app()", "sweep", str(spec),
+                             "--jobs", "1"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    logs = tmp_path / "runs" / "sweep-logs"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not any(logs.glob("*.log")):
+        time.sleep(0.5)
+    time.sleep(3)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=60)
+    flat = " ".join(out.split())
+    assert proc.returncode == 130, out
+    assert "0 job(s) finished, 1 running ended" in flat and "2 never started" in flat, out
+    assert len(list(logs.glob("*.log"))) == 1                        # the queued jobs never started
+    time.sleep(1)
+    left = subprocess.run(["pgrep", "-f", "sweep job"], capture_output=True, text=True).stdout.split()
+    assert not left, left

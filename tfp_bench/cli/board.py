@@ -14,7 +14,7 @@ from tfp_bench.board.leaderboard import SubmissionError, render, submit
 from tfp_bench.board.marks import load_marks
 from tfp_bench.board.replay import VerificationError, draw_seeds, fresh_check, load_document, mark_verified, verify
 from tfp_bench.cli.progress import make_progress
-from tfp_bench.pipeline.sweep import collect_needed, load_spec, merged_tables, plan, run_sweep
+from tfp_bench.pipeline.sweep import SweepStopped, collect_needed, load_spec, merged_tables, plan, run_sweep
 
 from . import common
 
@@ -177,6 +177,13 @@ def sweep_(spec: str = typer.Argument(..., help="a sweep spec (.toml or .json; s
                                     report=lambda m: console.print(escape(m)))
         if results:
             print(merged_tables(results, baseline))
+    except SweepStopped as stopped:
+        console.print(f"[yellow]{escape(str(stopped))}[/yellow]")
+        for label, names in (("finished", stopped.finished), ("ended while running", stopped.running),
+                             ("never started", stopped.queued)):
+            if names:
+                console.print(f"  {label}: {escape(', '.join(names))}")
+        raise typer.Exit(130) from None
     except ValueError as exc:
         fail(str(exc))
     if failed:

@@ -29,8 +29,11 @@ its log and the others go on.
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing as mp
 import os
+import signal
+import threading
 import sys
 import time
 import tomllib
@@ -46,13 +49,20 @@ from tfp_bench.agents.registry import is_learned, names_outside_code, resolve_ag
 from tfp_bench.board.compare import comparison_table, load_results
 from tfp_bench.core.budgets import canonical_budget, get_budget
 from tfp_bench.core.schedules import SCHEDULES
-from tfp_bench.envs import check_obs_mode
+from tfp_bench.core.seeds import MAX_TEST_EPISODES
+from tfp_bench.envs import check_obs_mode, task_spec
 from tfp_bench.envs.perturbation import parse_perturbation
 from tfp_bench.pipeline import steps
 from tfp_bench.pipeline.outputs import Outputs
 from tfp_bench.pipeline.spec import RunSpec
 
 BACKENDS = ("local", "ray")
+#: bounds of a spec: entries per list, jobs, a job's evaluation workers, a training seed
+MAX_LIST = 1000
+MAX_JOBS = 10_000
+MAX_WORKERS = 64
+MAX_TRAIN_SEED = 2**31 - 1
+MAX_SPEC_BYTES = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -81,11 +91,30 @@ class SweepSpec:
         for s in self.schedules:
             if s not in SCHEDULES:
                 raise ValueError(f"sweep spec: unknown schedule {s!r}; valid: {', '.join(SCHEDULES)}")
-        for p in self.perturbations:
-            parse_perturbation(p)
+        for name in ("agents", "envs", "schedules", "train_seeds", "perturbations"):
+            values = getattr(self, name)
+            if len(values) > MAX_LIST:
+                raise ValueError(f"sweep spec: {name} has {len(values)} entries, at most {MAX_LIST}")
+            twice = sorted({str(v) for v in values if values.count(v) > 1})
+            if twice:
+                raise ValueError(f"sweep spec: {name} lists {twice} more than once (their runs would share one folder)")
+        for env in self.envs:
+            cls = task_spec(env).env_class()
+            for p in self.perturbations:
+                cls.check_perturbation(parse_perturbation(p))   # a dimension the env refuses fails here
+        for seed in self.train_seeds:
+            if not 0 <= seed <= MAX_TRAIN_SEED:
+                raise ValueError(f"sweep spec: train_seeds must be in [0, {MAX_TRAIN_SEED}], got {seed}")
         object.__setattr__(self, "budget", canonical_budget(self.budget))
-        if self.episodes < 1 or self.workers < 1:
-            raise ValueError(f"sweep spec: episodes and workers must be >= 1, got {self.episodes} and {self.workers}")
+        if not 1 <= self.episodes <= MAX_TEST_EPISODES:
+            raise ValueError(f"sweep spec: episodes must be in [1, {MAX_TEST_EPISODES}], got {self.episodes}")
+        if not 1 <= self.workers <= MAX_WORKERS:
+            raise ValueError(f"sweep spec: workers must be in [1, {MAX_WORKERS}], got {self.workers}")
+        if self.noise_scale is not None and not (math.isfinite(self.noise_scale) and self.noise_scale >= 0):
+            raise ValueError(f"sweep spec: noise_scale must be a finite number >= 0, got {self.noise_scale}")
+        n_jobs = len(self.envs) * len(self.agents) * len(self.train_seeds)
+        if n_jobs > MAX_JOBS:
+            raise ValueError(f"sweep spec: {n_jobs} jobs (envs x agents x train_seeds), at most {MAX_JOBS}")
 
     def is_learned(self, agent: str) -> bool:
         return is_learned(agent)
@@ -133,9 +162,13 @@ def load_spec(path: str | Path, trust_code: bool = False) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"sweep spec {path} does not exist")
+    if path.stat().st_size > MAX_SPEC_BYTES:
+        raise ValueError(f"sweep spec {path}: {path.stat().st_size} bytes, more than a spec's {MAX_SPEC_BYTES}")
     try:
         text = path.read_text(encoding="utf-8")
         doc = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except RecursionError as exc:
+        raise ValueError(f"sweep spec {path}: nested too deeply to be a sweep spec (a flat table of keys)") from exc
     except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"sweep spec {path}: cannot be parsed ({exc})") from exc
     return parse_spec(doc, str(path), trust_code)
@@ -281,7 +314,9 @@ def run_job(job: Job) -> None:
 
 
 def _job_main(job: Job, log: str) -> None:
-    """A job's process: its output to its log, exit status 1 when it fails."""
+    """A job's process: its own process group (so a stopped sweep ends it and its
+    evaluation workers together), its output to its log, exit status 1 when it fails."""
+    os.setpgrp()
     with _output_to(Path(log)):
         try:
             run_job(job)
@@ -291,13 +326,86 @@ def _job_main(job: Job, log: str) -> None:
             os._exit(1)
 
 
-def execute(job: Job, log_dir: str) -> tuple[str, int, float]:
-    """Run a job in a new process, its output in ``<log_dir>/<job>.log``; (name, exit code, seconds)."""
+class SweepStopped(Exception):
+    """A sweep stopped by Ctrl-C or SIGTERM: what finished, what was running (ended; a
+    rerun resumes it) and what never started."""
+
+    def __init__(self, finished: list[str], running: list[str], queued: list[str]) -> None:
+        self.finished, self.running, self.queued = finished, running, queued
+        super().__init__(f"sweep stopped: {len(finished)} job(s) finished, {len(running)} running ended "
+                         f"(a rerun resumes them), {len(queued)} never started")
+
+
+class _Live:
+    """The sweep's running job processes; :meth:`stop` ends them (and their workers) and
+    keeps the queued ones from starting."""
+
+    def __init__(self) -> None:
+        self.stopping = threading.Event()
+        self._procs: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._stopped: set[str] = set()
+        self.finished: list[str] = []
+
+    def start(self, job: Job, proc: Any) -> bool:
+        with self._lock:
+            if self.stopping.is_set():
+                return False
+            proc.start()
+            self._procs[job.name] = proc
+            return True
+
+    def end(self, job: Job, ok: bool) -> None:
+        with self._lock:
+            self._procs.pop(job.name, None)
+            if ok and not self.stopping.is_set():
+                self.finished.append(job.name)
+
+    def running(self) -> list[str]:
+        with self._lock:
+            return sorted(self._procs)
+
+    def stop(self, grace_s: float = 5.0) -> list[str]:
+        """End every running job (SIGTERM to its group, SIGKILL after ``grace_s``); the names
+        of every job a stop has ended (a second call adds none and returns the same)."""
+        with self._lock:
+            self.stopping.set()
+            procs = dict(self._procs)
+            self._stopped.update(procs)
+        for proc in procs.values():
+            with _suppress_lookup():
+                os.killpg(proc.pid, signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for proc in procs.values():
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                with _suppress_lookup():
+                    os.killpg(proc.pid, signal.SIGKILL)
+                proc.join(5)
+        return sorted(self._stopped)
+
+
+@contextmanager
+def _suppress_lookup() -> Iterator[None]:
+    try:
+        yield
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def execute(job: Job, log_dir: str, live: _Live | None = None) -> tuple[str, int | None, float]:
+    """Run a job in a new process, its output in ``<log_dir>/<job>.log``; (name, exit code
+    or None when the sweep stopped before it started, seconds)."""
     t0 = time.perf_counter()
     proc = mp.get_context("spawn").Process(target=_job_main, args=(job, str(_log_path(job, log_dir))),
                                            name=f"sweep job {job.name}")
-    proc.start()
+    if live is None:
+        proc.start()
+    elif not live.start(job, proc):
+        return job.name, None, 0.0
     proc.join()
+    if live is not None:
+        live.end(job, proc.exitcode == 0)
     return job.name, int(proc.exitcode or 0), time.perf_counter() - t0
 
 
@@ -314,10 +422,20 @@ def execute_here(job: Job, log_dir: str) -> tuple[str, int, float]:
     return job.name, rc, time.perf_counter() - t0
 
 
-def _local(jobs: list[Job], n: int, log_dir: str, report: Callable[[str, int, float], None]) -> None:
-    with ThreadPoolExecutor(max_workers=n) as pool:  # each job is a process: threads only wait
-        for fut in as_completed([pool.submit(execute, j, log_dir) for j in jobs]):
-            report(*fut.result())
+def _local(jobs: list[Job], n: int, log_dir: str, report: Callable[[str, int, float], None],
+           live: _Live | None = None) -> None:
+    live = live or _Live()
+    pool = ThreadPoolExecutor(max_workers=n)  # each job is a process: threads only wait
+    try:
+        for fut in as_completed([pool.submit(execute, j, log_dir, live) for j in jobs]):
+            name, rc, seconds = fut.result()
+            if rc is not None:
+                report(name, rc, seconds)
+    except BaseException:
+        live.stop()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _ray(jobs: list[Job], n: int, log_dir: str, report: Callable[[str, int, float], None],
@@ -362,6 +480,7 @@ def run_sweep(spec: SweepSpec, backend: str = "local", jobs: int = 2, address: s
     failed: list[str] = []
     count = [0]
     log_dir = str(Path(outputs) / "runs" / "sweep-logs")
+    live = _Live()
 
     def done(name: str, rc: int, seconds: float, total: int) -> None:
         count[0] += 1
@@ -369,18 +488,33 @@ def run_sweep(spec: SweepSpec, backend: str = "local", jobs: int = 2, address: s
         if rc != 0:
             failed.append(name)
 
-    for stage in (collect, todo):
-        if not stage:
-            continue
-        count[0] = 0
-        total = len(stage)
-        cb = lambda name, rc, s, total=total: done(name, rc, s, total)  # noqa: E731
-        if backend == "local":
-            _local(stage, jobs, log_dir, cb)
-        else:
-            _ray(stage, jobs, log_dir, cb, address)
-        if failed and stage is collect:
-            break  # training jobs need their demonstrations
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_term) if in_main else None
+    try:
+        for stage in (collect, todo):
+            if not stage:
+                continue
+            count[0] = 0
+            total = len(stage)
+            cb = lambda name, rc, s, total=total: done(name, rc, s, total)  # noqa: E731
+            if backend == "local":
+                _local(stage, jobs, log_dir, cb, live)
+            else:
+                _ray(stage, jobs, log_dir, cb, address)
+            if failed and stage is collect:
+                break  # training jobs need their demonstrations
+    except KeyboardInterrupt:
+        running = live.stop()
+        finished = list(live.finished)
+        queued = [j.name for j in (*collect, *todo) if j.name not in finished and j.name not in running
+                  and not j.done()]
+        raise SweepStopped(finished, running, queued) from None
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
     results = [p for j in work for p in j.results if p.is_file()]
     return results, failed
 
