@@ -232,14 +232,15 @@ def decode_events(flags: Any, names: tuple[str, ...]) -> list[str]:
 
 
 def check_numeric_info(info: dict[str, Any], env_name: str) -> dict[str, Any]:
-    """``info`` with every value a numeric NumPy array or scalar (Python bools, ints and
-    floats become ``np.bool_``, ``np.int64`` and ``np.float64``, which TorchRL's info readers
-    take), else a TypeError naming the key (a task that adds an info key must give its
-    numeric form)."""
+    """``info`` with every value a numeric NumPy array or scalar, else a TypeError naming
+    the key (a task that adds an info key must give its numeric form). Python ints and
+    floats become ``np.int64`` and ``np.float64``, bools 0-d bool arrays: TorchRL's info
+    reader needs a ``dtype``, and Gymnasium's vector envs stack a 0-d array into a bool
+    array (an ``np.bool_`` scalar they would stack as objects)."""
     out = {}
     for key, value in info.items():
         if isinstance(value, (bool, np.bool_)):
-            value = np.bool_(value)
+            value = np.asarray(value, dtype=bool)
         elif isinstance(value, int) and not isinstance(value, np.number):
             value = np.int64(value)
         elif isinstance(value, float):

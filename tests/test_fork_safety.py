@@ -1,6 +1,7 @@
 """An OpenGL context does not survive fork(): a child forked after its parent rendered
 refuses to make one with a clear error (instead of hanging in the driver), a state-mode A1
-env still works there, and numeric info values are NumPy scalars (TorchRL's reader)."""
+env still works there, and numeric info values carry a NumPy dtype (TorchRL's info reader
+needs one; Gymnasium's vector envs still stack them into typed arrays)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 pytestmark = pytest.mark.mujoco
 
@@ -47,5 +49,13 @@ def test_numeric_info_values_are_numpy():
     _, _, _, _, info = env.step(np.zeros(5))
     for key, value in info.items():
         assert isinstance(value, np.ndarray | np.bool_ | np.number), (key, type(value))
-    assert isinstance(info["success"], np.bool_) and isinstance(info["elapsed_steps"], np.integer)
+    assert info["success"].dtype == bool and info["success"].shape == () and isinstance(info["elapsed_steps"], np.integer)
     env.close()
+    from torchrl.envs import GymEnv
+    from torchrl.envs.libs.gym import default_info_dict_reader
+
+    trl = GymEnv("TFP/ObjectSwap-v2", instruction="tokens", info="numeric")
+    trl.set_info_dict_reader(default_info_dict_reader(["success", "stage", "elapsed_steps"]))
+    td = trl.rollout(3)
+    assert td["success"].dtype == torch.bool and td["elapsed_steps"].shape[0] == 3
+    trl.close()

@@ -42,7 +42,6 @@ def test_the_four_suites_register_with_their_budgets_and_instructions():
     env.close()
 
 
-@pytest.mark.slow
 _REPLAY_SCRIPT = """
 import hashlib, sys
 import gymnasium as gym, numpy as np
@@ -73,6 +72,7 @@ def test_a_training_seed_replays_across_processes():
     assert alone == after_another, "training seed 17 gave two layouts"
 
 
+@pytest.mark.slow
 def test_seeds_pick_tasks_and_init_states_and_training_seeds_never_run_a_stored_state():
     env = gym.make(SPATIAL)   # the whole suite: the seed picks the task
     _, info = env.reset(seed=TEST_SEED_START + 23)

@@ -43,8 +43,8 @@ def train_seeds(n: int) -> list[int]:
 
 def test_seeds(n: int) -> list[int]:
     """The first ``n`` test seeds."""
-    if not 1 <= n <= MAX_TEST_EPISODES:
-        raise ValueError(f"number of test seeds must be in [1, {MAX_TEST_EPISODES}], got {n}")
+    if n < 1:
+        raise ValueError(f"number of test seeds must be >= 1, got {n}")
     return list(range(TEST_SEED_START, TEST_SEED_START + n))
 
 

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from tfp_bench.envs import check_env_id, check_obs_mode
+
 
 @dataclass(frozen=True)
 class ServerLimits:
@@ -81,8 +83,6 @@ def check_text(value: Any, name: str, limits: ServerLimits) -> str:
 def check_context(context: Any, limits: ServerLimits, keys: tuple[str, ...]) -> dict[str, Any]:
     """A client's context with every field checked: a registered env id, a track it has,
     a horizon and action bounds within the limits, a finite control period."""
-    from tfp_bench.envs import check_env_id, check_obs_mode
-
     if not isinstance(context, dict) or any(k not in context for k in keys):
         raise ValueError(f"the first message must be {{'context': {{{', '.join(keys)}}}}}, got "
                          f"{str(context)[:120]}")
