@@ -220,3 +220,56 @@ def test_a_hostile_trace_folder_runs_nothing_changes_nothing_and_is_refused_clea
             read_trace(tmp_path, 5, True)
     assert not marker.exists()
     assert {p.name: p.stat().st_size for p in folder.iterdir()} == sizes   # read only: nothing grown back
+
+
+# ------------------------------------------------------------------ HDF5 demonstrations
+def _demo_file(path: Path, **datasets) -> Path:
+    import h5py
+    import numpy as np
+
+    with h5py.File(path, "w") as h:
+        d = h.create_group("data").create_group("demo_0")
+        for key, make in {"actions": lambda g: g.create_dataset("actions", data=np.zeros((3, 7))),
+                          "states": lambda g: g.create_dataset("states", data=np.zeros((3, 5))),
+                          **datasets}.items():
+            if make is not None:
+                make(d)
+    return path
+
+
+@pytest.mark.parametrize("attack,says", [
+    ("declared_huge", "rows, expected 1 to 100000"),
+    ("external_storage", "outside this file"),
+    ("empty_demo", "has 0 rows"),
+    ("empty_dones", "dones has 0 rows"),
+    ("string_actions", "expected real numbers"),
+    ("compound_actions", "expected real numbers"),
+    ("external_link", "links are not followed"),
+    ("nan_actions", "NaN or inf"),
+])
+def test_a_hostile_demonstration_file_is_refused_before_anything_is_allocated(attack, says, tmp_path):
+    import h5py
+    import numpy as np
+
+    from tfp_bench.training.hdf5_demos import read_demos
+
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(np.arange(21, dtype=np.float64).tobytes())
+    makers = {
+        "declared_huge": {"actions": lambda g: g.create_dataset("actions", shape=(2**30, 7), dtype="f8",
+                                                                fillvalue=1.0, chunks=(1024, 7))},
+        "external_storage": {"actions": lambda g: g.create_dataset("actions", shape=(3, 7), dtype="f8",
+                                                                   external=[(str(secret), 0, 168)])},
+        "empty_demo": {"actions": lambda g: g.create_dataset("actions", shape=(0, 7), dtype="f8"),
+                       "states": lambda g: g.create_dataset("states", shape=(0, 5), dtype="f8")},
+        "empty_dones": {"dones": lambda g: g.create_dataset("dones", shape=(0,), dtype="f8")},
+        "string_actions": {"actions": lambda g: g.create_dataset("actions", data=np.array([["a"] * 7] * 3, "S1"))},
+        "compound_actions": {"actions": lambda g: g.create_dataset(
+            "actions", data=np.zeros((3, 7), dtype=[("x", "f8"), ("y", "i4")])[:, :].view(np.recarray))},
+        "external_link": {"states": lambda g: g.__setitem__("states", h5py.ExternalLink(str(secret), "/x"))},
+        "nan_actions": {"actions": lambda g: g.create_dataset("actions", data=np.full((3, 7), np.nan))},
+    }
+    path = _demo_file(tmp_path / f"{attack}.hdf5", **makers[attack])
+    assert path.stat().st_size < 200_000
+    with pytest.raises(ValueError, match=says):
+        read_demos(path)

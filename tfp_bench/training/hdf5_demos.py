@@ -60,9 +60,42 @@ def _task_of(env, env_id: str, attrs: Any, path: Path) -> int:
                      f"{env_id}; its tasks: " + "; ".join(t.language for t in env.tasks))
 
 
+#: bounds of a demonstration file: steps per demo, state width, demos per file
+MAX_STEPS = 100_000
+MAX_STATE_DIM = 4096
+MAX_DEMOS = 10_000
+
+
+def _array(path: Path, where: str, ds: Any, columns: int | None, what: str) -> np.ndarray:
+    """One dataset of a demo, read only after its declaration is checked: stored in this
+    file (no external or virtual storage), a real numeric dtype, the expected rank, and a
+    size within the bounds (so a small file declaring a huge dataset is refused before
+    anything is allocated)."""
+    import h5py
+
+    if not isinstance(ds, h5py.Dataset):
+        raise ValueError(f"{path}: {where} is a {type(ds).__name__}, expected a dataset of {what}")
+    if ds.external or ds.is_virtual:
+        raise ValueError(f"{path}: {where} keeps its data outside this file (external or virtual storage); "
+                         "refusing to read other files")
+    if ds.dtype.kind not in "fiu" or ds.dtype.fields is not None:
+        raise ValueError(f"{path}: {where} has dtype {ds.dtype}, expected real numbers ({what})")
+    shape = ds.shape
+    rank = 1 if columns is None else 2
+    if shape is None or len(shape) != rank:
+        raise ValueError(f"{path}: {where} has shape {shape}, expected {what}")
+    if not 1 <= shape[0] <= MAX_STEPS:
+        raise ValueError(f"{path}: {where} has {shape[0]} rows, expected 1 to {MAX_STEPS} ({what})")
+    if rank == 2 and not (shape[1] == columns if columns else 1 <= shape[1] <= MAX_STATE_DIM):
+        raise ValueError(f"{path}: {where} has shape {shape}, expected {what}")
+    return np.asarray(ds[()], np.float64)
+
+
 def read_demos(path: str | Path) -> tuple[Any, list[tuple[str, np.ndarray, np.ndarray, bool | None]]]:
     """(``data`` attributes, [(name, actions (T, 7), states (T, D), recorded success or
-    None)]) of one file, in demo order; ValueError naming the file and what is missing."""
+    None)]) of one file, in demo order; ValueError naming the file and the field that is
+    missing or malformed. The file is untrusted: every dataset's declaration is checked
+    before it is read (``_array``), and links to other files are not followed."""
     import h5py
 
     path = Path(path)
@@ -73,26 +106,42 @@ def read_demos(path: str | Path) -> tuple[Any, list[tuple[str, np.ndarray, np.nd
     except OSError as exc:
         raise ValueError(f"{path}: not an HDF5 file ({exc})") from exc
     with h:
-        if "data" not in h:
+        if "data" not in h or not isinstance(h.get("data", getlink=True), h5py.HardLink):
             raise ValueError(f"{path}: no 'data' group; expected LIBERO's robomimic layout data/demo_N/{{actions,states}}")
         data = h["data"]
+        if not isinstance(data, h5py.Group):
+            raise ValueError(f"{path}: 'data' is not a group")
         names = sorted((k for k in data if _demo_index(k) >= 0), key=_demo_index)
         if not names:
             raise ValueError(f"{path}: 'data' holds no demo_N groups (it has {sorted(data)[:5]})")
+        if len(names) > MAX_DEMOS:
+            raise ValueError(f"{path}: {len(names)} demos, at most {MAX_DEMOS} per file")
         demos = []
         for name in names:
+            link = data.get(name, getlink=True)
+            if not isinstance(link, h5py.HardLink):
+                raise ValueError(f"{path}: data/{name} is a {type(link).__name__}; links are not followed")
             g = data[name]
+            if not isinstance(g, h5py.Group):
+                raise ValueError(f"{path}: data/{name} is not a group of actions and states")
             missing = [k for k in ("actions", "states") if k not in g]
             if missing:
                 raise ValueError(f"{path}: data/{name} lacks {missing}")
-            actions, states = np.asarray(g["actions"], np.float64), np.asarray(g["states"], np.float64)
-            if actions.ndim != 2 or actions.shape[1] != 7 or states.ndim != 2 or len(states) != len(actions):
+            for k in g:
+                if not isinstance(g.get(k, getlink=True), h5py.HardLink):
+                    raise ValueError(f"{path}: data/{name}/{k} is a link; links are not followed")
+            actions = _array(path, f"data/{name}/actions", g["actions"], 7, "actions (T, 7)")
+            states = _array(path, f"data/{name}/states", g["states"], 0, "states (T, D)")
+            if len(states) != len(actions):
                 raise ValueError(f"{path}: data/{name}: expected actions (T, 7) and states (T, D), got "
                                  f"{actions.shape} and {states.shape}")
+            if not (np.isfinite(actions).all() and np.isfinite(states).all()):
+                raise ValueError(f"{path}: data/{name}: actions or states hold NaN or inf")
             recorded = None
             for key in ("dones", "rewards"):
                 if key in g:
-                    recorded = bool(np.asarray(g[key]).reshape(-1)[-1] > 0)
+                    flags = _array(path, f"data/{name}/{key}", g[key], None, f"{key} (T,)")
+                    recorded = bool(flags[-1] > 0)
                     break
             demos.append((name, actions, states, recorded))
         return dict(data.attrs), demos
