@@ -73,6 +73,7 @@ BAD_FRAMES = [
     ({"nothing": 1}, "expected 'reset' or 'obs'"),
     ([1, 2, 3], "a request must be a map"),
     (b"\xc1 not msgpack", ""),
+    ({"obs": {"proprio": [0] * 100_000}, "dt": 0.5}, "max_array_len"),   # would decode to ~10x its bytes
 ]
 
 

@@ -47,9 +47,17 @@ def packb(obj: Any) -> bytes:
     return msgpack.packb(obj, default=_encode, use_bin_type=True)
 
 
+#: the most items in one msgpack array or map: arrays travel as bytes, so a frame never
+#: needs more, and decoding a frame of many small items into Python objects cannot grow
+#: it by the ~10x it otherwise could
+MAX_ITEMS = 65_536
+
+
 def unpackb(data: bytes) -> Any:
-    """What :func:`packb` packed (ValueError for bytes that are not msgpack)."""
+    """What :func:`packb` packed (ValueError for bytes that are not msgpack, or with an
+    array or map of more than ``MAX_ITEMS`` items)."""
     try:
-        return msgpack.unpackb(data, object_hook=_decode, raw=False)
+        return msgpack.unpackb(data, object_hook=_decode, raw=False, max_array_len=MAX_ITEMS,
+                               max_map_len=MAX_ITEMS)
     except (msgpack.UnpackException, ValueError, TypeError) as exc:
         raise ValueError(f"not a msgpack message ({type(exc).__name__}: {exc})") from exc
