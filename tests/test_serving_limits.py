@@ -92,7 +92,8 @@ def test_every_malformed_frame_gets_an_error_frame_and_the_connection_stays(serv
     ({**CONTEXT, "env_id": "TFP/Nope-v0"}, "TFP/Nope-v0"),
     ({**CONTEXT, "control_dt": float("nan")}, "'control_dt' must be a finite number"),
     ({**CONTEXT, "action_low": [1.0] * 5}, "low < high"),
-    ({**CONTEXT, "action_low": [0.0] * 10**5}, "'action_low' must be a list of 1 to 64"),
+    ({**CONTEXT, "action_low": [0.0] * 1000}, "'action_low' must be a list of 1 to 64"),
+    ({**CONTEXT, "action_low": [0.0] * 10**5}, "max_array_len"),
     ({k: v for k, v in CONTEXT.items() if k != "horizon"}, "the first message must be"),
 ])
 def test_a_bad_context_is_answered_then_closed(server, context, says):
