@@ -59,3 +59,28 @@ def test_numeric_info_values_are_numpy():
     td = trl.rollout(3)
     assert td["success"].dtype == torch.bool and td["elapsed_steps"].shape[0] == 3
     trl.close()
+
+
+_ASYNC = """
+import gymnasium as gym, numpy as np, tfp_bench
+env = gym.make("TFP/ObjectSwap-v2", obs_mode="rgb"); env.reset(seed=0)
+try:
+    gym.make_vec("TFP/ObjectSwap-v2", num_envs=2, vectorization_mode="async", obs_mode="rgb").reset(seed=0)
+    print("forked workers made contexts")
+except RuntimeError as exc:
+    print("fork refused:", "vector_kwargs={'context': 'spawn'}" in str(exc))
+v = gym.make_vec("tfp_bench:TFP/ObjectSwap-v2", num_envs=2, vectorization_mode="async",
+                 vector_kwargs={"context": "spawn"}, obs_mode="rgb")
+obs, _ = v.reset(seed=0)
+print("spawn ok:", obs["front_rgb"].shape[0] == 2 and obs["front_rgb"].dtype == np.uint8)
+v.close()
+"""
+
+
+@pytest.mark.slow
+def test_gymnasium_async_workers_refuse_a_fork_in_the_parent_and_work_when_spawned():
+    """What a Gymnasium user sees: the forked workers' refusal reaches the parent as a
+    RuntimeError (no hang), and the spawn form the message gives works."""
+    out = subprocess.run([sys.executable, "-c", _ASYNC], capture_output=True, text=True, timeout=300, check=True)
+    lines = out.stdout.strip().splitlines()
+    assert "fork refused: True" in lines and "spawn ok: True" in lines, out.stdout + out.stderr[-2000:]
