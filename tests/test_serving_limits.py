@@ -144,3 +144,23 @@ def test_a_non_loopback_address_without_a_token_is_served_with_a_warning(caplog)
         stop.set()
         thread.join(10)
     assert any("without a token" in r.getMessage() for r in caplog.records)
+
+
+def test_a_frame_of_many_small_items_is_refused_before_it_grows_in_memory():
+    """A 15.5 MiB frame of 250 lists of 65,000 zeros decoded to a 126 MiB peak (8x) before
+    the total item bound; it is refused now, at a fraction of its own size."""
+    import tracemalloc
+
+    import msgpack
+
+    frame = msgpack.packb({"obs": {f"k{i}": [0] * 65_000 for i in range(250)}, "dt": 0.5})
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match="list and map items in one message"):
+            unpackb(frame)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < len(frame), (peak, len(frame))
+    image = np.zeros((2, 256, 256, 3), np.uint8)   # arrays travel as bytes: any size within the frame cap
+    assert (unpackb(packb({"obs": {"rgb": image}, "dt": 0.5}))["obs"]["rgb"] == image).all()

@@ -47,17 +47,34 @@ def packb(obj: Any) -> bytes:
     return msgpack.packb(obj, default=_encode, use_bin_type=True)
 
 
-#: the most items in one msgpack array or map: arrays travel as bytes, so a frame never
-#: needs more, and decoding a frame of many small items into Python objects cannot grow
-#: it by the ~10x it otherwise could
+#: the most items in one msgpack array or map, and in all of a frame's arrays and maps
+#: together: NumPy arrays travel as bytes, so a frame never needs more, and decoding a
+#: frame of many small items into Python objects cannot grow it by the ~8x it otherwise
+#: does (a 15.5 MiB frame of 250 lists of 65,000 zeros decoded to a 126 MiB peak)
 MAX_ITEMS = 65_536
+MAX_TOTAL_ITEMS = 262_144
 
 
 def unpackb(data: bytes) -> Any:
     """What :func:`packb` packed (ValueError for bytes that are not msgpack, or with an
-    array or map of more than ``MAX_ITEMS`` items)."""
+    array or map of more than ``MAX_ITEMS`` items, or more than ``MAX_TOTAL_ITEMS`` in all)."""
+    seen = [0]
+
+    def count(n: int) -> None:
+        seen[0] += n
+        if seen[0] > MAX_TOTAL_ITEMS:
+            raise ValueError(f"more than {MAX_TOTAL_ITEMS} list and map items in one message")
+
+    def on_list(items: list) -> list:
+        count(len(items))
+        return items
+
+    def on_map(obj: dict) -> Any:
+        count(len(obj))
+        return _decode(obj)
+
     try:
-        return msgpack.unpackb(data, object_hook=_decode, raw=False, max_array_len=MAX_ITEMS,
+        return msgpack.unpackb(data, object_hook=on_map, list_hook=on_list, raw=False, max_array_len=MAX_ITEMS,
                                max_map_len=MAX_ITEMS)
     except (msgpack.UnpackException, ValueError, TypeError) as exc:
         raise ValueError(f"not a msgpack message ({type(exc).__name__}: {exc})") from exc
