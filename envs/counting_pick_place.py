@@ -167,18 +167,24 @@ class CountingPickPlaceEnv(A1TaskEnv):
                 self.set_free_body_pose(block, np.array([xy[0], xy[1], BLOCK_HALF]), yaws[i])
                 self.start_xy[block] = xy
             elif i < n_supply + n_in_bin:  # pre-placed at the far, covered end of the bin
-                k = i - n_supply
-                p = self.bin_pos + np.array([BIN_HALF[0] - BLOCK_HALF - 0.004, (k - 1) * 0.038, 0.04])
-                self.set_free_body_pose(block, p, 0.0)
+                self.set_free_body_pose(block, self.bin_slot(i - n_supply), 0.0)
             else:
                 self.set_free_body_pose(block, PARK_POS + np.array([0.0, 0.05 * i, 0.0]), 0.0)
             self.model.geom_group[gid] = 2 if block in self.active else 5  # group 5 is never drawn
+        self._start_tracking()
+        return f"put {NUMBER_WORDS[n_target]} into the bin"
+
+    def _start_tracking(self) -> None:
+        """Per-episode bookkeeping of ``_after_step``: no block held or in the bin yet."""
         self._block_gids = {b: self._gid(f"{b}_geom") for b in self.blocks}
         self._held = {b: False for b in self.blocks}
         self._was_in_bin = {b: False for b in self.blocks}
         self._events: list[str] = []
         self.stage = 0
-        return f"put {NUMBER_WORDS[n_target]} into the bin"
+
+    def bin_slot(self, k: int) -> np.ndarray:
+        """Where the ``blocks_in_bin`` option's k-th block starts: the bin's far, covered end (3,)."""
+        return self.bin_pos + np.array([BIN_HALF[0] - BLOCK_HALF - 0.004, (k - 1) * 0.038, 0.04])
 
     def _shift_layout(self, shift: np.ndarray) -> None:
         self.bin_pos[:2] += shift
@@ -405,17 +411,12 @@ class CountingPickPlaceV2Env(StartSupportHome, CountingPickPlaceV1Env):
             self._place_in_slot(slot)
         for k in range(n_in_bin):  # pre-placed at the far, covered end of the bin
             block = self._spare.pop(0)
-            p = self.bin_pos + np.array([BIN_HALF[0] - BLOCK_HALF - 0.004, (k - 1) * 0.038, 0.04])
-            self.set_free_body_pose(block, p, 0.0)
+            self.set_free_body_pose(block, self.bin_slot(k), 0.0)
             self.model.geom_group[self._gid(f"{block}_geom")] = 2
             self.active.append(block)
-        self._block_gids = {b: self._gid(f"{b}_geom") for b in self.blocks}
-        self._held = {b: False for b in self.blocks}
-        self._was_in_bin = {b: False for b in self.blocks}
-        self._events: list[str] = []
+        self._start_tracking()
         self._empty_slots: list[int] = []
         self.fed = 0
-        self.stage = 0
         return f"put {NUMBER_WORDS[self.n_target]} into the bin"
 
     def slot_xy(self, slot: int) -> np.ndarray:

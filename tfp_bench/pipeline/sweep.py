@@ -28,13 +28,14 @@ its log and the others go on.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import multiprocessing as mp
 import os
 import signal
-import threading
 import sys
+import threading
 import time
 import tomllib
 import traceback
@@ -373,24 +374,16 @@ class _Live:
             procs = dict(self._procs)
             self._stopped.update(procs)
         for proc in procs.values():
-            with _suppress_lookup():
+            with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(proc.pid, signal.SIGTERM)
         deadline = time.monotonic() + grace_s
         for proc in procs.values():
             proc.join(max(0.0, deadline - time.monotonic()))
             if proc.is_alive():
-                with _suppress_lookup():
+                with contextlib.suppress(ProcessLookupError, PermissionError):
                     os.killpg(proc.pid, signal.SIGKILL)
                 proc.join(5)
         return sorted(self._stopped)
-
-
-@contextmanager
-def _suppress_lookup() -> Iterator[None]:
-    try:
-        yield
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 def execute(job: Job, log_dir: str, live: _Live | None = None) -> tuple[str, int | None, float]:
