@@ -254,8 +254,17 @@ def check_numeric_info(info: dict[str, Any], env_name: str) -> dict[str, Any]:
 
 
 def validate_box_action(action: Any, space: spaces.Box) -> np.ndarray:
-    """``action`` as float64 of ``space.shape``, clipped to the bounds, or a ValueError that
-    names the expected shape and bounds and what came instead."""
+    """``action`` as float64 of ``space.shape``, clipped to the bounds and rounded to the
+    space's dtype (float32), or a ValueError that names the expected shape and bounds and
+    what came instead. The rounding makes a step the same whoever sends the action: a NumPy
+    script's float64 and a torch policy's float32 move the simulator alike (LIBERO's
+    contacts part at float32 rounding within a few dozen steps).
+
+    Example:
+        >>> space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        >>> validate_box_action([0.1], space)[0] == np.float32(0.1)
+        np.True_
+    """
     shape = space.shape
     try:
         arr = np.asarray(action)
@@ -271,4 +280,5 @@ def validate_box_action(action: Any, space: spaces.Box) -> np.ndarray:
     if not np.isfinite(arr).all():
         raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}; "
                          f"expected finite values in {space}")
-    return np.clip(arr, space.low, space.high)
+    arr = np.clip(arr, space.low, space.high)
+    return arr.astype(space.dtype).astype(np.float64) if space.dtype.kind == "f" else arr

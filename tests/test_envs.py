@@ -91,6 +91,22 @@ def test_same_seed_gives_bit_identical_episodes(env_id, obs_mode, control_mode):
                 np.testing.assert_array_equal(oa[k], ob[k])
 
 
+@pytest.mark.parametrize("control_mode", CONTROL_MODES)
+def test_a_float64_action_steps_like_its_float32_rounding(control_mode):
+    """Whoever sends the action, a NumPy script (float64) or a torch policy (float32), the
+    episode is the same: the env rounds to its action space's float32."""
+    def episode(dtype):
+        env = gym.make("TFP/ObjectSwap-v1", control_mode=control_mode)
+        obs, _ = env.reset(seed=11)
+        rng, low, high = np.random.default_rng(5), env.action_space.low, env.action_space.high
+        for _ in range(40):
+            obs, *_ = env.step(rng.uniform(low, high).astype(dtype))
+        env.close()
+        return np.concatenate([obs["proprio"], obs["objects"].ravel()])
+
+    np.testing.assert_array_equal(episode(np.float64), episode(np.float32))
+
+
 @pytest.mark.parametrize("env_id", A1_ENV_IDS)
 def test_different_seeds_give_different_layouts(env_id):
     env = gym.make(env_id)

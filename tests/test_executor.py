@@ -132,7 +132,7 @@ def test_executed_steps_sum_to_episode_length(schedule, horizon, seed, data):
         obs, _, term, trunc, info = env.step(chunk)
         assert 1 <= info["executed"] <= info["planned"] <= horizon
         assert obs["dt"][0] == pytest.approx(info["executed"] * 0.05)
-        np.testing.assert_array_equal(info["executed_actions"], chunk[: info["executed"]])
+        np.testing.assert_array_equal(info["executed_actions"], chunk[: info["executed"]].astype(np.float32))  # as run
         total += int(info["executed"])
         done = term or trunc
     assert total == 37 == info["elapsed_steps"]

@@ -175,6 +175,21 @@ def test_a_mark_stands_on_its_evidence_only(tmp_path, monkeypatch):
     assert r.exit_code == 1 and "refused 1 verified mark" in r.output
 
 
+@pytest.mark.mujoco
+def test_a_spot_check_never_replaces_a_stronger_mark(tmp_path, monkeypatch):
+    root, key = _board(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000,1000001", "--fresh", "1"])
+    assert r.exit_code == 0, r.output
+    before = {p: p.read_bytes() for p in (root / "verified.json", root / "verification" / key)}
+    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000", "--fresh", "0"])
+    assert r.exit_code == 0 and "kept the standing mark" in " ".join(r.output.split()), r.output
+    assert {p: p.read_bytes() for p in before} == before   # neither the mark nor its evidence touched
+    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000,1000001,1000002", "--fresh", "1"])
+    assert r.exit_code == 0 and "marked verified" in r.output, r.output
+    assert load_marks(root)[0][key]["checks"]["replay"]["episodes"] == 3
+
+
 def test_entries_that_cannot_be_re_run_are_shown_apart(tmp_path):
     root, key = _board(tmp_path)
     doc = json.loads((root / key).read_text())

@@ -81,6 +81,34 @@ def test_the_puck_is_unobserved_while_hidden_and_nothing_else_changes():
     env.close()
 
 
+def test_while_hidden_nothing_observed_tells_the_speed_or_the_time_since_it_vanished():
+    """The hidden fact is when the puck will be under the mark: its speed and the time
+    since it vanished. With the arm held still, every observed entry (the robot's too) is
+    the same at every hidden step and for the slowest and the fastest puck of one seed, so
+    a memoryless reader has nothing to go by; only a belief carried from the visible phase
+    (or the arm itself, moved by the policy) can time the tap."""
+    env = gym.make(ENV_ID)
+    still = np.array([0, 0, 0, 0, 1.0], dtype=np.float32)
+    hidden, due = {}, {}
+    for speed in InterceptTiming().speed:
+        obs, info = env.reset(seed=8_200_001, options={"speed": speed})
+        due[speed] = info["pass_time"]
+        rows = []
+        for _ in range(119):
+            obs, _, term, trunc, _ = env.step(still)
+            if obs["objects"][0, 7] == 0.0:
+                rows.append(np.concatenate([np.ravel(obs[k]).astype(np.float64) for k in sorted(obs)
+                                            if k != "instruction"]))
+            if term or trunc:
+                break
+        hidden[speed] = np.stack(rows)
+    slow, fast = hidden.values()
+    assert min(len(slow), len(fast)) > 10 and abs(due[0.05] - due[0.10]) > 0.5   # due a second apart
+    every = np.concatenate([slow, fast])
+    np.testing.assert_allclose(every, np.broadcast_to(every[0], every.shape), atol=1e-6)
+    env.close()
+
+
 def test_the_first_contact_is_the_tap_and_off_the_mark_fails():
     env = gym.make(ENV_ID)
     env.reset(seed=8_200_001)

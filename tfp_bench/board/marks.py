@@ -171,16 +171,46 @@ def entry_key(root: Path, entry: str | Path) -> str:
     raise ValueError(f"expected an entry file under {root}/<track>/<env>/, got {str(entry)!r}")
 
 
+class MarkKept(ValueError):
+    """A check weaker than the standing mark of the same entry: the mark and its evidence
+    are kept (a spot check never replaces a full replay, nor a replay alone a fresh check)."""
+
+
+def _check_sizes(checks: dict[str, Any]) -> tuple[int, int]:
+    """(replayed episodes, fresh episodes) of a mark's ``checks``."""
+    fresh = checks.get("fresh")
+    return int(checks["replay"]["episodes"]), int(fresh["episodes"]) if isinstance(fresh, dict) else 0
+
+
+def weaker_than(checks: dict[str, Any], standing: dict[str, Any]) -> bool:
+    """Whether ``checks`` re-ran fewer of the entry's seeds, or fewer fresh ones, than a
+    standing mark's ``checks``.
+
+    Example:
+        >>> full = {"replay": {"episodes": 100, "of": 100}, "fresh": {"episodes": 30}}
+        >>> weaker_than({"replay": {"episodes": 6, "of": 100}}, full), weaker_than(full, full)
+        (True, False)
+    """
+    (replay, fresh), (old_replay, old_fresh) = _check_sizes(checks), _check_sizes(standing)
+    return replay < old_replay or fresh < old_fresh
+
+
 def write_mark(root: Path, entry: str | Path, record: dict[str, Any], evidence: dict[str, Any]) -> Path:
     """Write an entry's evidence, then its mark in ``<root>/verified.json`` (each atomically);
     returns the latter's path. ``record`` is the mark without ``evidence`` and
     ``evidence_sha256``, which are filled in. ValueError when the mark is malformed, does
-    not describe the evidence, or ``file_sha256`` is not the entry's current digest."""
+    not describe the evidence, or ``file_sha256`` is not the entry's current digest;
+    :class:`MarkKept` (nothing written) when the entry's standing mark checked more."""
     key = entry_key(Path(root), entry)
     current = _sha256(Path(root) / key)
     if record.get("file_sha256") != current:
         raise ValueError(f"verified record: file_sha256 {record.get('file_sha256')} is not the sha256 of {key} "
                          f"now ({current}); expected the hash of the file that was verified")
+    standing = load_marks(Path(root))[0].get(key)
+    if standing is not None and isinstance(record.get("checks"), dict) and "replay" in record["checks"] \
+            and weaker_than(record["checks"], standing["checks"]):
+        raise MarkKept(f"kept the standing mark of {key} ({mark_text(standing)}): this check re-ran fewer "
+                       f"episodes ({mark_text(record)})")
     ev_key = evidence_key(key)
     ev_path = write_json_atomic(Path(root) / ev_key, {**evidence, "entry": key, "entry_sha256": current})
     full = {**record, "evidence": ev_key, "evidence_sha256": _sha256(ev_path)}

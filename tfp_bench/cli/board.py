@@ -11,7 +11,7 @@ from rich.markup import escape
 from tfp_bench.board.compare import comparison_table, load_results, pooled_table
 from tfp_bench.board.failure_table import failure_table
 from tfp_bench.board.leaderboard import SubmissionError, render, submit
-from tfp_bench.board.marks import load_marks
+from tfp_bench.board.marks import MarkKept, load_marks
 from tfp_bench.board.replay import VerificationError, draw_seeds, fresh_check, load_document, mark_verified, verify
 from tfp_bench.cli.progress import make_progress
 from tfp_bench.pipeline.sweep import SweepStopped, collect_needed, load_spec, merged_tables, plan, run_sweep
@@ -140,7 +140,11 @@ def verify_(results: str = typer.Argument(..., help="a results.json (a leaderboa
                       + ("its weights are the recorded ones" if report.found_by == "weights" else
                          "trained from the entry's recipe (the entry records no weights hash)"))
     board = leaderboard_root(root, must_exist=False) if root else common.OUT.leaderboards
-    marked = mark_verified(results, board, report, check)
+    try:
+        marked = mark_verified(results, board, report, check)
+    except MarkKept as exc:
+        console.print(f"verified; {exc}")
+        return
     if marked is not None:
         console.print(f"marked verified in {marked}, evidence under {board / 'verification'}; "
                       f"rendered {board / 'LEADERBOARD.md'} and {board / 'index.html'}")

@@ -278,8 +278,12 @@ class ChunkExecutor(gym.Wrapper):
         return info
 
     def validate_chunk(self, chunk: Any) -> np.ndarray:
-        """``chunk`` as an (H, Da) array, or ValueError (see :func:`check_chunk`)."""
-        return check_chunk(chunk, self.config.horizon, self.action_dim)
+        """``chunk`` as an (H, Da) array of the env's action dtype, or ValueError (see
+        :func:`check_chunk`): a script's float64 chunk and a torch policy's float32 one
+        step any wrapped env alike, and the adaptive prefix is chosen on what is executed."""
+        chunk = check_chunk(chunk, self.config.horizon, self.action_dim)
+        dtype = getattr(self.env.action_space, "dtype", None)
+        return chunk.astype(dtype, copy=False) if dtype is not None and dtype.kind == "f" else chunk
 
     def step(self, chunk):
         chunk = self.validate_chunk(chunk)
