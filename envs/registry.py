@@ -120,6 +120,10 @@ class TaskSpec:
         demo_schedule: the executor schedule the learned agents' demonstrations are
             collected under (``tfp_bench.core.schedules.DEMO_SCHEDULES``): ``adaptive``, the
             protocol's, or ``mixed`` where the intervals' pattern is what the task tests.
+        demo_noise: the DART noise (``tfp_bench.harness.demo_noise``) of the budgets that
+            inject it: the largest of the surveyed levels at which the expert still
+            succeeds in at least 95% of training-seed episodes
+            (``scripts/demo_noise_survey.py``); 0 (clean demonstrations) where not surveyed.
     """
 
     id: str
@@ -129,6 +133,7 @@ class TaskSpec:
     expert: str
     simulator: str
     demo_schedule: str = "adaptive"
+    demo_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.id.startswith("TFP/") and "-v" in self.id):
@@ -143,6 +148,9 @@ class TaskSpec:
         if self.demo_schedule not in DEMO_SCHEDULES:
             raise ValueError(f"TaskSpec.demo_schedule: unknown {self.demo_schedule!r}; valid: "
                              f"{', '.join(DEMO_SCHEDULES)}")
+        if isinstance(self.demo_noise, bool) or not isinstance(self.demo_noise, (int, float)) \
+                or not 0.0 <= self.demo_noise <= 1.0:
+            raise ValueError(f"TaskSpec.demo_noise must be a number in [0, 1], got {self.demo_noise!r}")
         if self.simulator not in SIMULATORS:
             raise ValueError(f"TaskSpec.simulator: unknown {self.simulator!r}; valid: {', '.join(SIMULATORS)}")
 
@@ -164,15 +172,16 @@ TASKS: dict[str, TaskSpec] = {spec.id: spec for spec in (
     TaskSpec("TFP/ObjectSwap-v1", f"{_ENVS}.object_swap:ObjectSwapV1Env", 450, "delta",
              f"{_ENVS}.object_swap_expert:ObjectSwapV1Expert", "mujoco"),
     TaskSpec("TFP/ObjectSwap-v2", f"{_ENVS}.object_swap:ObjectSwapV2Env", 450, "delta",
-             f"{_ENVS}.object_swap_expert:ObjectSwapV2Expert", "mujoco"),
+             f"{_ENVS}.object_swap_expert:ObjectSwapV2Expert", "mujoco", demo_noise=0.05),
     TaskSpec("TFP/CountingPickPlace-v1", f"{_ENVS}.counting_pick_place:CountingPickPlaceV1Env", 450, "delta",
              f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
     TaskSpec("TFP/CountingPickPlace-v2", f"{_ENVS}.counting_pick_place:CountingPickPlaceV2Env", 450, "delta",
-             f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco"),
+             f"{_ENVS}.counting_pick_place_expert:CountingPickPlaceExpert", "mujoco", demo_noise=0.05),
     TaskSpec("TFP/OccludedIntercept-v0", f"{_ENVS}.occluded_intercept:OccludedInterceptEnv", 120, "delta",
-             f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco", demo_schedule="mixed"),
+             f"{_ENVS}.occluded_intercept_expert:OccludedInterceptExpert", "mujoco", demo_schedule="mixed",
+             demo_noise=0.1),
     TaskSpec("TFP/ShellGameTouch-v0", f"{_ENVS}.shell_game.env:ShellGameTouchEnv", 90, "delta",
-             f"{_ENVS}.shell_game.expert:ShellGameExpert", "maniskill"),
+             f"{_ENVS}.shell_game.expert:ShellGameExpert", "maniskill", demo_noise=0.3),
     # LIBERO's suites; the step budgets after the 10 wait steps are openpi's and OpenVLA's
     TaskSpec("TFP/LIBERO-Spatial-v0", f"{_ENVS}.libero.env:LiberoSpatialEnv", 220, "delta",
              f"{_ENVS}.libero.expert:LiberoExpert", "libero"),

@@ -7,13 +7,18 @@ time profile, so chunks are smooth; durations are scaled by seeded random factor
 separated by seeded random pauses, so timing varies between demonstrations.
 
 The env's ``control_mode`` picks what the queue holds. ``joint_pos``: (7,) joint targets
-(each path point solved with IK) + gripper in [0, 1]. ``ee_delta``: (5,) normalised
-deltas of the env's TCP target that step it exactly through the path points (the expert
-replays the env's target arithmetic, so the target it predicts is the env's), + gripper
-in [-1, 1]; a segment is lengthened where needed so that no step exceeds the interface's
-limits (2 cm per axis, 0.1 rad), and the move home goes to a TCP position and yaw drawn
-like an ``ee_delta`` reset's (``EEController.home_pose``). The seeded draws are the same
-in both modes.
+(each path point solved with IK) + gripper in [0, 1]. ``ee_delta``: the path points
+themselves (TCP position, yaw and the gripper command in [-1, 1]); each action is the
+normalised delta that steps the env's TCP target to the next point, computed when it is
+asked for from the target the env holds then (the expert replays the env's target
+arithmetic, so a chunk's later deltas follow the target its earlier ones will leave).
+An action that was not executed as planned (noise injected into a demonstration,
+``tfp_bench.harness.demo_noise``, or a learner in control) is thereby corrected at the
+next query instead of offsetting the rest of the episode; without such a disturbance the
+deltas are the ones an open-loop replay gives, bit for bit. A segment is lengthened where
+needed so that no step exceeds the interface's limits (2 cm per axis, 0.1 rad), and the
+move home goes to a TCP position and yaw drawn like an ``ee_delta`` reset's
+(``EEController.home_pose``). The seeded draws are the same in both modes.
 
 One signature for every expert::
 
@@ -110,13 +115,34 @@ class A1Expert:
 
     def act(self, env) -> np.ndarray:
         self._fill(1)
-        return self._queue.popleft()
+        return self._actions([self._queue.popleft()])[0]
 
     def predict_chunk(self, env, horizon: int) -> np.ndarray:
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         self._fill(horizon)
-        return np.stack([self._queue[i] for i in range(horizon)])
+        return np.stack(self._actions([self._queue[i] for i in range(horizon)]))
+
+    def _actions(self, entries: list[np.ndarray]) -> list[np.ndarray]:
+        """The actions of queue entries: as queued in ``joint_pos`` mode; in ``ee_delta``
+        mode the deltas through the path points (x, y, z, yaw, gripper) from the env's TCP
+        target now, with the env's arithmetic (clipping included) carried along."""
+        if self._ee is None:
+            return entries
+        cfg = self._ee.config
+        pos, yaw = self._ee.target
+        out = []
+        for e in entries:
+            a = np.empty(5)
+            a[:3] = (e[:3] - pos) / cfg.pos_step
+            a[3] = (e[3] - yaw) / cfg.yaw_step
+            a[4] = e[4]
+            a = np.clip(a, -1.0, 1.0).astype(np.float32)
+            act = a.astype(np.float64)
+            pos = self._ee.clip_position(pos + cfg.pos_step * act[:3])
+            yaw = min(max(yaw + cfg.yaw_step * float(act[3]), -cfg.yaw_limit), cfg.yaw_limit)
+            out.append(a)
+        return out
 
     def plan(self, env: A1TaskEnv) -> Iterator[list[np.ndarray]]:
         """Yield the task's segments; each ``yield`` is planned from the live state."""
@@ -142,18 +168,16 @@ class A1Expert:
         return np.concatenate([self._q, [self._grip]]).astype(np.float32)
 
     def _ee_action(self, pos: np.ndarray, yaw: float) -> np.ndarray:
-        """(5,) float32 ``ee_delta`` action moving the env's TCP target to (``pos``, ``yaw``),
-        and the target the env will then hold (its own arithmetic, clipping included)."""
+        """The ``ee_delta`` queue entry of a path point: (``pos``, ``yaw``, the gripper
+        command in [-1, 1]) (5,); the planned target follows it as the env's target
+        would (its own arithmetic, clipping included), for the points planned next."""
         cfg = self._ee.config
-        a = np.empty(5)
-        a[:3] = (pos - self._cmd_pos) / cfg.pos_step
-        a[3] = (yaw - self._cmd_yaw) / cfg.yaw_step
-        a[4] = 2.0 * self._grip - 1.0
-        a = np.clip(a, -1.0, 1.0).astype(np.float32)
-        act = a.astype(np.float64)
-        self._cmd_pos = self._ee.clip_position(self._cmd_pos + cfg.pos_step * act[:3])
-        self._cmd_yaw = min(max(self._cmd_yaw + cfg.yaw_step * float(act[3]), -cfg.yaw_limit), cfg.yaw_limit)
-        return a
+        grip = 2.0 * self._grip - 1.0
+        step = np.clip(np.r_[(pos - self._cmd_pos) / cfg.pos_step, (yaw - self._cmd_yaw) / cfg.yaw_step],
+                       -1.0, 1.0).astype(np.float32).astype(np.float64)
+        self._cmd_pos = self._ee.clip_position(self._cmd_pos + cfg.pos_step * step[:3])
+        self._cmd_yaw = min(max(self._cmd_yaw + cfg.yaw_step * float(step[3]), -cfg.yaw_limit), cfg.yaw_limit)
+        return np.r_[np.asarray(pos, dtype=np.float64), float(yaw), grip]
 
     def _ee_steps(self, n: int, dist: float, dyaw: float) -> int:
         """``n``, lengthened until no step of a minimum-jerk move of ``dist`` (m, largest

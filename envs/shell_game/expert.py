@@ -2,7 +2,10 @@
 
 It plans the whole episode at reset as a path of the end-effector controller's target
 (``pd_ee_target_delta_pos``: each action moves the target by up to 0.1 m per axis, so an
-open-loop plan is exact) and emits the path's steps as normalised actions:
+open-loop plan is exact) and emits the path's steps as normalised actions; where the
+controller's target is off the planned path by more than ``REJOIN_TOL`` when a chunk is
+asked for (noise injected into a demonstration, a learner in control), the chunk's first
+action steps back onto the path instead:
 
 1. hold still through the cue (steps 0-4) and a seeded 0-2 extra steps;
 2. move to a hover point above the cluster centre (seeded jitter), the same for every
@@ -26,6 +29,9 @@ import numpy as np
 from ..motion import min_jerk
 
 POS_SCALE = 0.1   # the controller's metres per unit action
+#: metres off the planned path from which the next action steps back onto it (well above
+#: the float32 rounding of the controller's target, so an undisturbed episode is the plan)
+REJOIN_TOL = 1e-4
 
 
 @dataclass(frozen=True)
@@ -86,6 +92,9 @@ class ShellGameExpert:
             raise RuntimeError(f"planned TCP step {np.abs(deltas).max() * POS_SCALE:.3f} m exceeds the controller's "
                                f"{POS_SCALE} m; lower tcp_speed")
         self._queue = deque(np.concatenate([deltas, np.ones((len(deltas), 1))], 1))
+        self._path = deque(targets[:-1])   # the target each queued action starts from
+        self._end = targets[-1]            # where it holds once the plan is done
+        self._env = env
 
     def _move(self, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
         cfg = self.config
@@ -97,13 +106,22 @@ class ShellGameExpert:
     def _next(self, i: int) -> np.ndarray:
         return self._queue[i] if i < len(self._queue) else np.array([0.0, 0.0, 0.0, 1.0])
 
+    def _first(self) -> np.ndarray:
+        """The next action, stepping back onto the path if the controller's target left it."""
+        action = self._next(0).copy()
+        off = self._env.controller_target() - (self._path[0] if self._path else self._end)
+        if np.abs(off).max() > REJOIN_TOL:
+            action[:3] = np.clip(action[:3] - off / POS_SCALE, -1.0, 1.0)
+        return action
+
     def act(self, env) -> np.ndarray:
         """(4,) the next action, consumed (holding still once the plan is done)."""
-        action = self._next(0)
+        action = self._first()
         if self._queue:
             self._queue.popleft()
+            self._path.popleft()
         return action.astype(np.float32)
 
     def predict_chunk(self, env, horizon: int) -> np.ndarray:
         """(H, 4) the next ``horizon`` actions, not consumed."""
-        return np.stack([self._next(i) for i in range(horizon)]).astype(np.float32)
+        return np.stack([self._first()] + [self._next(i) for i in range(1, horizon)]).astype(np.float32)

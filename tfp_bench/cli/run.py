@@ -11,6 +11,7 @@ from rich.markup import escape
 
 from tfp_bench.agents.registry import is_learned, learned_agent_names
 from tfp_bench.core.budgets import get_budget
+from tfp_bench.harness.demo_noise import check_demo_noise
 from tfp_bench.harness.eval_config import EvalConfig
 from tfp_bench.harness.run_folder import load_records
 from tfp_bench.harness.workers import Terminated
@@ -130,10 +131,12 @@ def serve_(agent: str = typer.Option("", "--agent", help="the agent to serve (se
         fail(f"cannot listen on {host}:{port}: {exc}")
 
 
-def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path, replace: bool = False) -> dict:
+def _collect(env_id: str, episodes: int, track: str, schedule: str, dest: Path, replace: bool = False,
+             inject_noise: float = 0.0) -> dict:
     try:
         with make_progress(console) as prog:
-            meta = steps.collect_demos(env_id, episodes, track, schedule, dest, prog, replace=replace)
+            meta = steps.collect_demos(env_id, episodes, track, schedule, dest, prog, replace=replace,
+                                       inject_noise=inject_noise)
     except ValueError as exc:
         fail(str(exc))
     _print_collected(meta, dest)
@@ -270,7 +273,11 @@ def collect_(env_id: str = EnvOpt,
                                             "the expert"),
              files: list[str] = typer.Argument(None, help="with --from-hdf5: the HDF5 files", show_default=False),
              replace: bool = typer.Option(False, "--replace", help="overwrite the dataset at the path (never a folder "
-                                          "that is not a tfp-bench dataset)")) -> None:
+                                          "that is not a tfp-bench dataset)"),
+             inject_noise: float = typer.Option(0.0, "--inject-noise", metavar="SIGMA",
+                                                help="DART: Gaussian noise on the expert's executed arm actions, SIGMA "
+                                                     "times each dimension's half-range (0 to 1; the recorded chunks "
+                                                     "stay the expert's clean ones)")) -> None:
     """Collect scripted-expert demonstrations through the executor into a TensorDict memmap,
     or, with --from-hdf5, convert LIBERO's recorded demonstrations."""
     if out:
@@ -280,6 +287,12 @@ def collect_(env_id: str = EnvOpt,
             fail(str(exc))
     if files and not from_hdf5:
         fail(f"collect takes files only with --from-hdf5, got {files}")
+    try:
+        inject_noise = check_demo_noise(inject_noise)
+    except ValueError as exc:
+        fail(f"--inject-noise: {exc}")
+    if inject_noise and from_hdf5:
+        fail("--inject-noise runs the expert; it does not apply to recorded demonstrations (--from-hdf5)")
     if from_hdf5:
         if not files:
             fail("--from-hdf5 needs one or more LIBERO demonstration files: tfp-bench collect --env "
@@ -288,4 +301,5 @@ def collect_(env_id: str = EnvOpt,
                  replace)
         return
     _collect(env_id, episodes, track, schedule,
-             Path(out) if out else common.OUT.dataset_dir(env_id, track, schedule, episodes), replace)
+             Path(out) if out else common.OUT.dataset_dir(env_id, track, schedule, episodes, inject_noise), replace,
+             inject_noise)

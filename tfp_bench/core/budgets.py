@@ -3,7 +3,8 @@ steps. ``standard`` is the default (``DEFAULT_BUDGET``) of every command; ``quic
 10 minutes of training on two cores (enough for ShellGameTouch, not for the A1 tasks);
 ``long`` the first A1 ablation of the leaderboard (spelled ``full`` before, which still
 works with a deprecation warning); ``large`` the A1 budget at which manipulation is
-learned (about an hour of one CPU core per agent)."""
+learned (about an hour of one CPU core per agent); ``dart`` ``standard`` on
+demonstrations with the task's DART noise injected (``TaskSpec.demo_noise``)."""
 
 from __future__ import annotations
 
@@ -13,17 +14,20 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Budget:
-    """Attributes: demos, expert episodes on training seeds 0..demos-1; steps, optimiser steps."""
+    """Attributes: demos, expert episodes on training seeds 0..demos-1; steps, optimiser
+    steps; inject_noise, whether the demonstrations are collected with the task's DART
+    noise (``TaskSpec.demo_noise``) on the expert's executed actions."""
 
     demos: int
     steps: int
+    inject_noise: bool = False
 
     def describe(self) -> str:
-        return f"{self.demos} demos, {self.steps} steps"
+        return f"{self.demos} demos, {self.steps} steps" + (", noise-injected demos" if self.inject_noise else "")
 
 
 BUDGETS: dict[str, Budget] = {"quick": Budget(100, 6000), "standard": Budget(200, 10000), "long": Budget(100, 20000),
-                               "large": Budget(300, 40000)}
+                               "large": Budget(300, 40000), "dart": Budget(200, 10000, inject_noise=True)}
 #: the budget of every command when none is given
 DEFAULT_BUDGET = "standard"
 #: earlier names, still accepted with a deprecation warning ("full" is also a schedule)

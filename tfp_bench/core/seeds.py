@@ -32,6 +32,7 @@ EXECUTOR_STREAM = 11   # the executor's random and jitter schedules
 RANDOM_AGENT_STREAM = 13  # the seeded random agent
 SAMPLE_STREAM = 17     # a learned agent's flow-sampling noise
 PERTURB_STREAM = 23    # the perturbation layer (``tfp_bench.envs.perturbation``): its parameters and per-frame noise
+DEMO_NOISE_STREAM = 31  # the noise injected into a demonstrating expert's executed actions (DART)
 
 
 def train_seeds(n: int) -> list[int]:

@@ -36,6 +36,7 @@ from tfp_bench.agents.base import Agent, AgentContext, AgentError
 from tfp_bench.agents.registry import make_agent
 from tfp_bench.core.seeds import EpisodeRng
 from tfp_bench.envs import check_obs_mode, track_env_kwargs
+from tfp_bench.harness.demo_noise import DemoNoise, check_demo_noise
 from tfp_bench.harness.executor import ChunkExecutor, ExecutorConfig, check_chunk, schedule_stats
 from tfp_bench.harness.memory_trace import INTROSPECT_KEY, trace_of
 
@@ -48,17 +49,23 @@ INFO_SPEC = Composite(
 
 
 def make_env(env_id: str, obs_mode: str, executor: ExecutorConfig,
-             perturbation: str | None = None, render: bool = False) -> tuple[TransformedEnv, ChunkExecutor]:
+             perturbation: str | None = None, render: bool = False,
+             demo_noise: float = 0.0) -> tuple[TransformedEnv, ChunkExecutor]:
     """The TorchRL env (one step = one query) and the executor wrapper inside it;
     ``perturbation`` (``"dim:level"``) is passed to the env; ``render`` makes it with
-    ``render_mode="rgb_array"`` (for videos)."""
+    ``render_mode="rgb_array"`` (for videos); ``demo_noise`` > 0 perturbs every executed
+    action under the executor (:class:`~tfp_bench.harness.demo_noise.DemoNoise`, for
+    demonstrations only)."""
     check_obs_mode(env_id, obs_mode)  # an unknown env id fails here too, listing the valid ones
     kwargs = track_env_kwargs(env_id, obs_mode)
     if perturbation is not None:
         kwargs["perturbation"] = perturbation
     if render:
         kwargs["render_mode"] = "rgb_array"
-    chunked = ChunkExecutor(gym.make(env_id, obs_mode=obs_mode, **kwargs), executor)
+    env = gym.make(env_id, obs_mode=obs_mode, **kwargs)
+    if check_demo_noise(demo_noise) > 0:
+        env = DemoNoise(env, demo_noise, executor.arm_dims)
+    chunked = ChunkExecutor(env, executor)
     base = GymWrapper(chunked)
     base.set_info_dict_reader(default_info_dict_reader(list(INFO_SPEC.keys()), spec=INFO_SPEC))
     return TransformedEnv(base, InitTracker()), chunked
@@ -135,11 +142,12 @@ class Session:
     @classmethod
     def build(cls, env_id: str, obs_mode: str, agent_name: str, executor: ExecutorConfig,
               agent_options: dict[str, Any] | None = None, perturbation: str | None = None,
-              record_memory: bool = False, render: bool = False) -> Session:
+              record_memory: bool = False, render: bool = False, demo_noise: float = 0.0) -> Session:
         """``record_memory``: the agent records its introspection at every query
         (:meth:`trace` then builds the episode's memory trace); ``render``: the env can
-        render frames for videos (``ChunkExecutor.film``)."""
-        env, chunked = make_env(env_id, obs_mode, executor, perturbation, render)
+        render frames for videos (``ChunkExecutor.film``); ``demo_noise``: see
+        :func:`make_env`."""
+        env, chunked = make_env(env_id, obs_mode, executor, perturbation, render, demo_noise)
         agent = make_agent(agent_name, agent_context(env_id, obs_mode, chunked, agent_options))
         if agent.privileged:
             agent.bind_env(chunked)

@@ -44,8 +44,11 @@ class Outputs:
     def leaderboards(self) -> Path:
         return self.base / "leaderboards"
 
-    def dataset_dir(self, env_id: str, track: str, schedule: str, episodes: int) -> Path:
-        return self.data / f"{env_id.replace('/', '_')}__{track}__{schedule}__{episodes}"
+    def dataset_dir(self, env_id: str, track: str, schedule: str, episodes: int, inject_noise: float = 0.0) -> Path:
+        """``data/<env>__<track>__<schedule>__<episodes>``, then ``__noise<sigma>`` when the
+        expert's actions were noise-injected."""
+        name = f"{env_id.replace('/', '_')}__{track}__{schedule}__{episodes}"
+        return self.data / (f"{name}__noise{inject_noise:g}" if inject_noise else name)
 
     def run_dir(self, agent: str, env_id: str, track: str, schedule: str, training: str | None = None) -> Path:
         """A run folder; ``training`` (``<budget>__seed<k>``) only for a learned agent."""

@@ -212,12 +212,17 @@ class RunSpec:
         """The schedule the task's demonstrations are collected under."""
         return task_spec(self.env_id).demo_schedule
 
+    def demo_noise(self) -> float:
+        """The DART noise of the budget's demonstrations: the task's ``demo_noise`` when the
+        budget injects noise, else 0."""
+        return task_spec(self.env_id).demo_noise if get_budget(self.agent.budget).inject_noise else 0.0
+
     def dataset_dir(self) -> Path:
         """Where the budget's demonstrations are (collected if missing) for a learned agent."""
         if not self.agent.learned:
             raise ValueError(f"agent {self.agent.name!r} is not trained here: it has no demonstration set")
         return self.outputs.dataset_dir(self.env_id, self.track, self.demo_schedule(),
-                                        get_budget(self.agent.budget).demos)
+                                        get_budget(self.agent.budget).demos, self.demo_noise())
 
     def run_dir(self) -> Path:
         """The run folder its evaluation writes: ``runs/<agent>__<env>__<track>__<schedule>``,

@@ -53,15 +53,15 @@ class Evaluation:
 
 
 def collect_demos(env_id: str, episodes: int, track: str, schedule: str, dest: Path,
-                  progress: Progress = Quiet(), replace: bool = False) -> dict[str, Any]:
+                  progress: Progress = Quiet(), replace: bool = False, inject_noise: float = 0.0) -> dict[str, Any]:
     """Scripted-expert demonstrations on training seeds ``0..episodes-1`` into ``dest``
-    (``schedule`` may be ``mixed``; an existing dataset there only with ``replace``); the
-    dataset's meta."""
+    (``schedule`` may be ``mixed``; an existing dataset there only with ``replace``;
+    ``inject_noise``: DART noise on the expert's executed actions); the dataset's meta."""
     schedules = demo_schedules(schedule)
     task = progress.add_task(f"collect {env_id}", total=episodes, status="")
     return collect(env_id, episodes, dest, track, ExecutorConfig(schedule=schedules[0]), schedules=schedules,
                    on_episode=lambda i, r: progress.update(task, advance=1, status=f"expert ok: {r['success']}"),
-                   replace=replace)
+                   replace=replace, inject_noise=inject_noise)
 
 
 def check_trainable(spec: RunSpec, device: str = "auto") -> None:
@@ -89,7 +89,8 @@ def train_agent(spec: RunSpec, out: Path | None = None, steps: int = 0, mode: st
     claim_checkpoint(out, replace)
     data = spec.dataset_dir()
     if not (data / "meta.json").exists():
-        meta = collect_demos(spec.env_id, budget.demos, spec.track, spec.demo_schedule(), data, progress)
+        meta = collect_demos(spec.env_id, budget.demos, spec.track, spec.demo_schedule(), data, progress,
+                             inject_noise=spec.demo_noise())
         if on_collect is not None:
             on_collect(meta)
     n = steps or budget.steps

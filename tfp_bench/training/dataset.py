@@ -35,6 +35,7 @@ from tensordict import TensorDict
 
 from tfp_bench.core.io import claim_output, write_json_atomic
 from tfp_bench.core.seeds import train_seeds
+from tfp_bench.harness.demo_noise import check_demo_noise
 from tfp_bench.harness.executor import ExecutorConfig
 from tfp_bench.harness.session import Session
 
@@ -57,15 +58,21 @@ def dataset_hash(td: TensorDict) -> str:
 def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
             executor: ExecutorConfig = ExecutorConfig(),
             on_episode: Callable[[int, dict[str, Any]], None] | None = None,
-            schedules: tuple[str, ...] | None = None, replace: bool = False) -> dict[str, Any]:
+            schedules: tuple[str, ...] | None = None, replace: bool = False,
+            inject_noise: float = 0.0) -> dict[str, Any]:
     """Collect ``episodes`` expert episodes into folder ``out``; returns its meta.
     ``schedules`` (default: ``executor``'s own): episode i runs under ``schedules[i % len]``
     with ``executor``'s other settings (``executor.demo_schedules("mixed")`` for a mix).
+    ``inject_noise`` > 0: the executed actions are perturbed (DART,
+    ``tfp_bench.harness.demo_noise``) while the recorded chunks stay the expert's clean
+    ones at the states reached; the meta records it and the expert's success under it.
     ``out`` must be new, empty or (with ``replace``) a dataset (``claim_dataset``), checked
     before the first episode."""
+    inject_noise = check_demo_noise(inject_noise)
     out = claim_dataset(out, replace)
     schedules = tuple(schedules or (executor.schedule,))
-    sessions = [Session.build(env_id, track, "oracle", dataclasses.replace(executor, schedule=s)) for s in schedules]
+    sessions = [Session.build(env_id, track, "oracle", dataclasses.replace(executor, schedule=s),
+                              demo_noise=inject_noise) for s in schedules]
     session = sessions[0]
     obs_keys = [k for k in session.policy.obs_keys if k != "instruction"]
     seeds = train_seeds(episodes)
@@ -97,6 +104,7 @@ def collect(env_id: str, episodes: int, out: str | Path, track: str = "state",
         "env_id": env_id, "track": track, "executor": executor.to_dict(), "schedules": list(schedules),
         "control_dt": session.chunked.control_dt, "horizon": executor.horizon,
         "seeds": seeds, "episodes": len(seeds), "instructions": instructions, "obs_keys": obs_keys,
+        **({"inject_noise": inject_noise} if inject_noise else {}),
         "expert_success": sum(o["success"] for o in outcomes)})
 
 
