@@ -103,7 +103,8 @@ def test_expert_chunks_are_smooth_and_peek_does_not_consume():
 @pytest.mark.parametrize("env_id", ["TFP/ObjectSwap-v1", "TFP/CountingPickPlace-v1"])
 def test_ee_expert_replays_the_env_target_exactly(env_id):
     """In ee_delta mode the expert's deltas step the env's TCP target through its plan: the
-    target it predicts is the env's, bit for bit, and no delta is clipped."""
+    target it predicts is the env's, bit for bit (a chunk predicted now is what it then
+    acts, step by step, while nothing disturbs the env), and no delta is clipped."""
     import gymnasium as gym
 
     from tfp_bench.envs import expert_rng, make_expert
@@ -114,7 +115,11 @@ def test_ee_expert_replays_the_env_target_exactly(env_id):
     expert = make_expert(env_id, expert_rng(7))
     expert.reset(env)
     chunk = expert.predict_chunk(env, 60)
-    acted = np.stack([expert.act(env) for _ in range(60)])
+    acted = []
+    for _ in range(60):
+        acted.append(expert.act(env))
+        env.step(acted[-1])
+    acted = np.stack(acted)
     np.testing.assert_array_equal(chunk, acted)
     assert chunk.shape == (60, 5) and np.abs(chunk).max() <= 1.0
     assert np.abs(chunk[:, :4]).max() > 0.5  # it moves, near the interface's limits
