@@ -158,11 +158,16 @@ def test_a_hand_written_mark_is_refused(tmp_path):
     assert "verified 2026" not in board and any(issubclass(w.category, LeaderboardWarning) for w in caught)
 
 
+def _verify(root: Path, key: str, seeds: str, fresh: int):
+    """``tfp-bench verify`` of the entry ``key`` on ``seeds`` with ``fresh`` fresh seeds."""
+    return runner.invoke(app, ["verify", str(root / key), "--seeds", seeds, "--fresh", str(fresh)])
+
+
 @pytest.mark.mujoco
 def test_a_mark_stands_on_its_evidence_only(tmp_path, monkeypatch):
     root, key = _board(tmp_path)
     monkeypatch.chdir(tmp_path)
-    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000", "--fresh", "1"])
+    r = _verify(root, key, "1000000", 1)
     assert r.exit_code == 0, r.output
     assert list(load_marks(root)[0]) == [key]
     mark = json.loads((root / "verified.json").read_text())["entries"][key]
@@ -179,13 +184,13 @@ def test_a_mark_stands_on_its_evidence_only(tmp_path, monkeypatch):
 def test_a_spot_check_never_replaces_a_stronger_mark(tmp_path, monkeypatch):
     root, key = _board(tmp_path)
     monkeypatch.chdir(tmp_path)
-    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000,1000001", "--fresh", "1"])
+    r = _verify(root, key, "1000000,1000001", 1)
     assert r.exit_code == 0, r.output
     before = {p: p.read_bytes() for p in (root / "verified.json", root / "verification" / key)}
-    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000", "--fresh", "0"])
+    r = _verify(root, key, "1000000", 0)
     assert r.exit_code == 0 and "kept the standing mark" in " ".join(r.output.split()), r.output
     assert {p: p.read_bytes() for p in before} == before   # neither the mark nor its evidence touched
-    r = runner.invoke(app, ["verify", str(root / key), "--seeds", "1000000,1000001,1000002", "--fresh", "1"])
+    r = _verify(root, key, "1000000,1000001,1000002", 1)
     assert r.exit_code == 0 and "marked verified" in r.output, r.output
     assert load_marks(root)[0][key]["checks"]["replay"]["episodes"] == 3
 
